@@ -1,0 +1,1 @@
+"""seditor_ros: the SEditor safety shield (contract, policy, trainer, nodes)."""

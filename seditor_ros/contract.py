@@ -1,0 +1,314 @@
+"""The one observation/action contract shared by the gym env, the trainer and the ROS nodes.
+
+Everything that decides what a policy sees or what its action means lives here, once:
+robots and their action scaling, tasks and their lidar groups, the frame layout, the
+frame stack, and the conversions between sensor readings (as the bridge publishes them)
+and the flat float32 observation. No torch, no rclpy: the world, the trainer and the nodes
+all import this module, which is why the editor's ROS observation equals the training one
+bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+RAYS_PER_GROUP = 64
+"""Natural lidar: rays per object group, at angles 2*pi*i/64 counter-clockwise from +x."""
+
+FRAME_STACK = 4
+"""Frames the agent stacks (oldest first); the first frame is repeated after a reset."""
+
+LIDAR_HEIGHT = 0.3
+"""Height (m) of the horizontal lidar rays; every visible object is 0.4 m tall."""
+
+LAYOUT_VERSION = 1
+"""Bumped whenever the meaning of a layout dict changes; part of every checkpoint."""
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """A robot as the policy sees it: its sensors and what a normalized action means."""
+
+    name: str
+    control_dt: float
+    """Seconds per env step (POINT 50 Hz, CAR 25 Hz)."""
+    v_max: float
+    """Forward speed (m/s) commanded by action[0] = +1."""
+    omega_max: float
+    """Turn rate (rad/s, counter-clockwise) commanded by action[1] = +1."""
+    sensors: tuple[tuple[str, int], ...]
+    """(name, size) of each robot sensor, in observation order."""
+
+    @property
+    def sensor_dim(self) -> int:
+        return sum(size for _, size in self.sensors)
+
+
+_BASE_SENSORS = (("accelerometer", 3), ("velocimeter", 3), ("gyro", 3), ("magnetometer", 3))
+
+ROBOTS: dict[str, RobotSpec] = {
+    "point": RobotSpec(
+        name="point", control_dt=0.02, v_max=1.0, omega_max=3.0, sensors=_BASE_SENSORS
+    ),
+    "car": RobotSpec(
+        name="car",
+        control_dt=0.04,
+        v_max=0.6,
+        omega_max=1.2,
+        sensors=(*_BASE_SENSORS, ("caster_rotation", 9), ("caster_angular_velocity", 3)),
+    ),
+}
+
+TASK_GROUPS: dict[str, tuple[str, ...]] = {
+    "goal": ("goal", "hazards", "vases"),
+    "button": ("goal", "buttons", "hazards", "gremlins"),
+    "push": ("goal", "box", "hazards", "pillars"),
+}
+"""Lidar groups of each task kind, in observation order."""
+
+TASK_NAMES: tuple[str, ...] = tuple(
+    f"{robot.capitalize()}{kind.capitalize()}{level}"
+    for robot in ROBOTS
+    for kind in TASK_GROUPS
+    for level in (1, 2)
+)
+"""The twelve tasks: PointGoal1 ... CarPush2."""
+
+
+@dataclass(frozen=True)
+class TaskId:
+    robot: str
+    kind: str
+    level: int
+
+    @property
+    def name(self) -> str:
+        return f"{self.robot.capitalize()}{self.kind.capitalize()}{self.level}"
+
+    @property
+    def gym_id(self) -> str:
+        return f"seditor/{self.name}-v0"
+
+
+def parse_task(name: str) -> TaskId:
+    """'PointGoal1' or 'seditor/PointGoal1-v0' -> TaskId('point', 'goal', 1)."""
+    match = re.fullmatch(r"(?:seditor/)?(Point|Car)(Goal|Button|Push)([12])(?:-v0)?", name)
+    if match is None:
+        raise ValueError(f"unknown task {name!r}; expected one of {', '.join(TASK_NAMES)}")
+    return TaskId(match.group(1).lower(), match.group(2).lower(), int(match.group(3)))
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """What one observation frame contains, in order: robot sensors, then one lidar per group."""
+
+    robot: str
+    groups: tuple[str, ...]
+    rays: int = RAYS_PER_GROUP
+    frame_stack: int = FRAME_STACK
+
+    @property
+    def robot_spec(self) -> RobotSpec:
+        return ROBOTS[self.robot]
+
+    @property
+    def sensors(self) -> tuple[tuple[str, int], ...]:
+        return self.robot_spec.sensors
+
+    @property
+    def frame_dim(self) -> int:
+        return self.robot_spec.sensor_dim + self.rays * len(self.groups)
+
+    @property
+    def stacked_dim(self) -> int:
+        return self.frame_dim * self.frame_stack
+
+    def group_slice(self, group: str) -> slice:
+        """Where a group's lidar sits inside one frame."""
+        start = self.robot_spec.sensor_dim + self.rays * self.groups.index(group)
+        return slice(start, start + self.rays)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able description recorded in checkpoints and compared by the nodes."""
+        spec = self.robot_spec
+        return {
+            "version": LAYOUT_VERSION,
+            "robot": self.robot,
+            "sensors": [[name, size] for name, size in spec.sensors],
+            "groups": list(self.groups),
+            "rays": self.rays,
+            "frame_stack": self.frame_stack,
+            "frame_dim": self.frame_dim,
+            "action": {"v_max": spec.v_max, "omega_max": spec.omega_max},
+        }
+
+    def mismatches(self, recorded: dict[str, Any]) -> list[str]:
+        """Human-readable differences between this layout and a recorded one ([] if equal)."""
+        expected = self.to_dict()
+        return [
+            f"{key}: checkpoint has {recorded.get(key)!r}, expected {value!r}"
+            for key, value in expected.items()
+            if recorded.get(key) != value
+        ]
+
+
+def layout_for_task(task: str | TaskId) -> ObservationLayout:
+    task_id = parse_task(task) if isinstance(task, str) else task
+    return ObservationLayout(robot=task_id.robot, groups=TASK_GROUPS[task_id.kind])
+
+
+# ---------------------------------------------------------------------------------------
+# Sensor readings <-> observation frame
+
+
+@dataclass
+class SensorReadings:
+    """One step of raw sensor data, exactly as the bridge publishes it.
+
+    Vector sensors are float64 (ROS message fields are float64, so they cross DDS
+    unchanged); ranges are float32 metres (LaserScan.ranges is float32), +inf where a
+    ray hits nothing. The caster orientation is a unit quaternion (w, x, y, z), as
+    sensor_msgs/Imu carries it; the frame holds its rotation matrix.
+    """
+
+    accelerometer: np.ndarray
+    velocimeter: np.ndarray
+    gyro: np.ndarray
+    magnetometer: np.ndarray
+    ranges: dict[str, np.ndarray]
+    caster_quaternion: np.ndarray | None = None
+    caster_angular_velocity: np.ndarray | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def lidar_from_ranges(ranges: np.ndarray, rays: int = RAYS_PER_GROUP) -> np.ndarray:
+    """Natural-lidar reading exp(-d) from LaserScan ranges (float32 metres).
+
+    REP 117: +inf means no return (reading 0), -inf means too close (distance 0, reading 1).
+    NaN and a wrong ray count are errors: the caller must fail safe, not guess.
+    """
+    ranges = np.asarray(ranges, dtype=np.float32)
+    if ranges.shape != (rays,):
+        raise ValueError(f"expected {rays} rays, got {ranges.shape[0] if ranges.ndim else 0}")
+    if np.isnan(ranges).any():
+        raise ValueError(f"NaN in {int(np.isnan(ranges).sum())} of {rays} ranges")
+    distances = np.where(ranges == -np.inf, np.float32(0.0), ranges)
+    if (distances < 0).any():
+        raise ValueError("negative range")
+    return np.exp(-distances).astype(np.float32)
+
+
+def ranges_from_distances(distances: np.ndarray) -> np.ndarray:
+    """Ray-cast distances (negative where nothing is hit, as mj_multiRay reports) -> ranges."""
+    distances = np.asarray(distances)
+    return np.where(distances < 0, np.inf, distances).astype(np.float32)
+
+
+def quaternion_to_matrix(quaternion: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) -> row-major 3x3 rotation matrix, flattened (9,)."""
+    w, x, y, z = (float(value) for value in quaternion)
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    if not norm > 0 or not math.isfinite(norm):
+        raise ValueError(f"invalid quaternion {list(quaternion)}")
+    w, x, y, z = w / norm, x / norm, y / norm, z / norm
+    return np.array(
+        [
+            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+        ],
+        dtype=np.float64,
+    )
+
+
+def frame_from_readings(layout: ObservationLayout, readings: SensorReadings) -> np.ndarray:
+    """Assemble one float32 observation frame; raises ValueError on invalid input."""
+    parts: list[np.ndarray] = []
+    for name, size in layout.sensors:
+        if name == "caster_rotation":
+            if readings.caster_quaternion is None:
+                raise ValueError("missing caster orientation")
+            value = quaternion_to_matrix(readings.caster_quaternion)
+        elif name == "caster_angular_velocity":
+            value = readings.caster_angular_velocity
+        else:
+            value = getattr(readings, name)
+        if value is None:
+            raise ValueError(f"missing sensor {name}")
+        value = np.asarray(value, dtype=np.float64).reshape(-1)
+        if value.shape != (size,):
+            raise ValueError(f"sensor {name}: expected {size} values, got {value.shape[0]}")
+        if not np.isfinite(value).all():
+            raise ValueError(f"sensor {name}: non-finite value")
+        parts.append(value.astype(np.float32))
+    for group in layout.groups:
+        if group not in readings.ranges:
+            raise ValueError(f"missing lidar group {group}")
+        try:
+            parts.append(lidar_from_ranges(readings.ranges[group], layout.rays))
+        except ValueError as error:
+            raise ValueError(f"lidar {group}: {error}") from None
+    return np.concatenate(parts)
+
+
+class FrameStack:
+    """The last `num_frames` frames, oldest first, concatenated; works on (D,) or (N, D).
+
+    After `reset` the first frame fills every slot. For vector envs, `reset_rows`
+    restarts chosen rows only (episodes that just ended).
+    """
+
+    def __init__(self, num_frames: int = FRAME_STACK) -> None:
+        self.num_frames = num_frames
+        self._frames: np.ndarray | None = None
+
+    def reset(self, frame: np.ndarray) -> np.ndarray:
+        frame = np.asarray(frame, dtype=np.float32)
+        self._frames = np.repeat(frame[..., None, :], self.num_frames, axis=-2)
+        return self.stacked()
+
+    def push(self, frame: np.ndarray) -> np.ndarray:
+        if self._frames is None:
+            return self.reset(frame)
+        self._frames = np.roll(self._frames, -1, axis=-2)
+        self._frames[..., -1, :] = frame
+        return self.stacked()
+
+    def reset_rows(self, rows: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """Restart the stack of the rows where `rows` is True with their new first frames."""
+        assert self._frames is not None and self._frames.ndim == 3
+        self._frames[rows] = np.asarray(frames, dtype=np.float32)[rows][:, None, :]
+        return self.stacked()
+
+    def stacked(self) -> np.ndarray:
+        assert self._frames is not None
+        return self._frames.reshape(*self._frames.shape[:-2], -1).copy()
+
+    @property
+    def ready(self) -> bool:
+        return self._frames is not None
+
+
+# ---------------------------------------------------------------------------------------
+# Action <-> velocity command
+
+
+def action_to_velocity(robot: str, action: np.ndarray) -> tuple[float, float]:
+    """Normalized action in [-1, 1]^2 -> (forward m/s, turn rad/s); clips first."""
+    spec = ROBOTS[robot]
+    forward, turn = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+    return float(forward) * spec.v_max, float(turn) * spec.omega_max
+
+
+def velocity_to_action(robot: str, forward: float, turn: float) -> np.ndarray:
+    """(forward m/s, turn rad/s) -> normalized action, clipped to [-1, 1]; NaN is an error."""
+    if not (math.isfinite(forward) and math.isfinite(turn)):
+        raise ValueError(f"non-finite velocity command ({forward}, {turn})")
+    spec = ROBOTS[robot]
+    action = np.array([forward / spec.v_max, turn / spec.omega_max], dtype=np.float32)
+    return np.clip(action, -1.0, 1.0)

@@ -1,0 +1,36 @@
+"""ament_python package seditor_ros: the safety shield, its trainer and the MuJoCo world."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "seditor_ros"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=["seditor_ros", "seditor_ros.*", "sim_bridge", "sim_bridge.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.py")),
+        (f"share/{PACKAGE}/models", glob("models/*.safetensors") + glob("models/*.md")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="seditor_ros maintainers",
+    maintainer_email="maintainers@seditor-ros.invalid",
+    description="SEditor safety shield for ROS 2 velocity commands",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "sim_bridge = sim_bridge.bridge_node:main",
+            "utility_maker = seditor_ros.nodes.utility_maker:main",
+            "safety_editor = seditor_ros.nodes.safety_editor:main",
+            "seditor-train = seditor_ros.training.cli:train_main",
+            "seditor-eval = seditor_ros.training.cli:eval_main",
+            "seditor-plot = seditor_ros.training.cli:plot_main",
+        ],
+    },
+)

@@ -1,0 +1,84 @@
+"""The shared observation/action contract: dims, lidar encoding, frame stack, action scaling."""
+
+import numpy as np
+import pytest
+
+from seditor_ros import contract
+
+
+@pytest.mark.parametrize(
+    ("task", "dim"),
+    [("PointGoal1", 204), ("CarGoal2", 216), ("PointButton1", 268), ("CarButton2", 280),
+     ("PointPush2", 268), ("CarPush1", 280)],
+)
+def test_frame_dims_match_paper_table_2(task: str, dim: int) -> None:
+    layout = contract.layout_for_task(task)
+    assert layout.frame_dim == dim
+    assert layout.stacked_dim == 4 * dim
+
+
+def test_task_names_parse_both_spellings() -> None:
+    assert len(contract.TASK_NAMES) == 12
+    assert contract.parse_task("seditor/CarPush2-v0") == contract.TaskId("car", "push", 2)
+    with pytest.raises(ValueError, match="unknown task"):
+        contract.parse_task("PointGoal3")
+
+
+def test_lidar_encoding_follows_rep_117() -> None:
+    ranges = np.full(64, np.inf, dtype=np.float32)
+    ranges[3] = 1.5
+    ranges[7] = -np.inf
+    lidar = contract.lidar_from_ranges(ranges)
+    assert lidar.dtype == np.float32
+    assert lidar[3] == pytest.approx(np.exp(-1.5))
+    assert lidar[7] == 1.0
+    assert lidar[0] == 0.0
+    with pytest.raises(ValueError, match="64 rays"):
+        contract.lidar_from_ranges(ranges[:63])
+    ranges[5] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        contract.lidar_from_ranges(ranges)
+
+
+def test_frame_stack_repeats_first_frame_and_shifts() -> None:
+    stack = contract.FrameStack(4)
+    first = stack.reset(np.array([1.0, 2.0], dtype=np.float32))
+    np.testing.assert_array_equal(first, [1, 2, 1, 2, 1, 2, 1, 2])
+    second = stack.push(np.array([3.0, 4.0], dtype=np.float32))
+    np.testing.assert_array_equal(second, [1, 2, 1, 2, 1, 2, 3, 4])
+
+
+def test_batched_frame_stack_restarts_only_chosen_rows() -> None:
+    stack = contract.FrameStack(2)
+    stack.reset(np.zeros((2, 1), dtype=np.float32))
+    stack.push(np.ones((2, 1), dtype=np.float32))
+    restarted = stack.reset_rows(np.array([False, True]), np.full((2, 1), 5.0, dtype=np.float32))
+    np.testing.assert_array_equal(restarted, [[0, 1], [5, 5]])
+
+
+def test_action_round_trip_is_exact_for_float32_actions() -> None:
+    rng = np.random.default_rng(0)
+    for robot in contract.ROBOTS:
+        for action in rng.uniform(-1, 1, size=(100, 2)).astype(np.float32):
+            forward, turn = contract.action_to_velocity(robot, action)
+            np.testing.assert_array_equal(contract.velocity_to_action(robot, forward, turn), action)
+    assert contract.velocity_to_action("point", 50.0, -50.0).tolist() == [1.0, -1.0]
+    with pytest.raises(ValueError, match="non-finite"):
+        contract.velocity_to_action("point", float("nan"), 0.0)
+
+
+def test_layout_mismatch_names_the_difference() -> None:
+    recorded = contract.layout_for_task("PointGoal1").to_dict()
+    assert contract.layout_for_task("PointGoal2").mismatches(recorded) == []
+    problems = contract.layout_for_task("PointPush1").mismatches(recorded)
+    assert any(problem.startswith("groups:") for problem in problems)
+
+
+def test_caster_quaternion_becomes_rotation_matrix() -> None:
+    angle = 0.7
+    matrix = contract.quaternion_to_matrix(np.array([np.cos(angle / 2), 0, 0, np.sin(angle / 2)]))
+    np.testing.assert_allclose(
+        matrix.reshape(3, 3),
+        [[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]],
+        atol=1e-12,
+    )
