@@ -1,0 +1,146 @@
+"""ShieldPolicy: the object the ROS nodes use to run a checkpoint (UM proposal, SE edit)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from seditor_ros import contract
+from seditor_ros.policy.checkpoint import (
+    POLICY_METADATA_KEYS,
+    CheckpointError,
+    check_tensor_shapes,
+    load_checkpoint,
+    policy_metadata,
+    save_checkpoint,
+)
+from seditor_ros.policy.networks import (
+    ACTION_DIM,
+    ALGORITHMS,
+    BetaPolicy,
+    build_policy,
+    edit_action,
+    network_specs,
+)
+
+
+class ShieldPolicy:
+    """Deterministic (mode-of-Beta) inference for a UM + SE checkpoint or a single policy.
+
+    `propose` runs UM (or the single policy); `edit` runs SE on (observation, proposal).
+    Inputs are the stacked float32 observation of `layout` (contract.FrameStack output).
+    The caller decides torch's thread count (one thread is fastest for a single edit).
+    """
+
+    def __init__(
+        self,
+        proposer: BetaPolicy,
+        editor: BetaPolicy | None,
+        layout: contract.ObservationLayout,
+        metadata: dict[str, Any],
+    ) -> None:
+        self.proposer = proposer.eval()
+        self.editor = editor.eval() if editor is not None else None
+        self.layout = layout
+        self.metadata = metadata
+        self.overwrite = metadata.get("edit_function") == "overwrite"
+        # Preallocated inputs: the hot path copies into these instead of allocating.
+        self._observation = torch.zeros(1, layout.stacked_dim)
+        self._editor_input = torch.zeros(1, layout.stacked_dim + ACTION_DIM)
+
+    @property
+    def has_editor(self) -> bool:
+        return self.editor is not None
+
+    @classmethod
+    def load(
+        cls,
+        path: str | Path,
+        layout: contract.ObservationLayout | None = None,
+        require_editor: bool = False,
+    ) -> ShieldPolicy:
+        """Load a checkpoint, refusing it (CheckpointError naming every mismatch) if its
+        layout or robot differs from `layout`, or it has no SE half while `require_editor`."""
+        tensors, metadata = load_checkpoint(path, required_metadata=POLICY_METADATA_KEYS)
+        problems: list[str] = []
+        if layout is not None:
+            if metadata["robot"] != layout.robot:
+                problems.append(
+                    f"robot: checkpoint has {metadata['robot']!r}, expected {layout.robot!r}"
+                )
+            problems += layout.mismatches(metadata["layout"])
+        networks = metadata["networks"]
+        if require_editor and "se" not in networks:
+            problems.append(
+                f"no safety editor (SE) in this {metadata['algorithm']!r} checkpoint"
+            )
+        if problems:
+            raise CheckpointError(f"{path}: " + "; ".join(problems))
+        recorded_layout = contract.layout_for_task(metadata["task"])
+        proposer_name = "um" if "um" in networks else "policy"
+        modules = {name: build_policy(spec) for name, spec in networks.items()}
+        expected = {
+            f"{name}.{key}": tuple(value.shape)
+            for name, module in modules.items()
+            for key, value in module.state_dict().items()
+        }
+        check_tensor_shapes(path, tensors, expected)
+        for name, module in modules.items():
+            prefix = f"{name}."
+            module.load_state_dict(
+                {key.removeprefix(prefix): value for key, value in tensors.items()
+                 if key.startswith(prefix)}
+            )
+        if modules[proposer_name].input_dim != recorded_layout.stacked_dim:
+            raise CheckpointError(
+                f"{path}: policy input {modules[proposer_name].input_dim} does not match the "
+                f"layout's stacked dimension {recorded_layout.stacked_dim}"
+            )
+        return cls(modules[proposer_name], modules.get("se"), recorded_layout, metadata)
+
+    @torch.inference_mode()
+    def propose(self, observation: np.ndarray) -> np.ndarray:
+        """Deterministic proposal â in [-1, 1]^2 (float32) for one stacked observation."""
+        self._observation[0].copy_(torch.from_numpy(np.asarray(observation, dtype=np.float32)))
+        return self.proposer.deterministic(self._observation)[0].numpy().copy()
+
+    @torch.inference_mode()
+    def edit(self, observation: np.ndarray, proposal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Deterministic edit: (executed action a, SE output Δa), both float32 in [-1, 1]^2.
+
+        a = clip(â + 2Δa, -1, 1), or a = Δa for a seditor-overwrite checkpoint.
+        """
+        if self.editor is None:
+            raise RuntimeError(f"{self.metadata['algorithm']!r} checkpoint has no safety editor")
+        dim = self.layout.stacked_dim
+        self._editor_input[0, :dim].copy_(
+            torch.from_numpy(np.asarray(observation, dtype=np.float32))
+        )
+        proposal_tensor = torch.from_numpy(np.asarray(proposal, dtype=np.float32))
+        self._editor_input[0, dim:].copy_(proposal_tensor)
+        delta = self.editor.deterministic(self._editor_input)[0]
+        action = delta if self.overwrite else edit_action(proposal_tensor, delta)
+        return action.numpy().copy(), delta.numpy().copy()
+
+
+def save_initial_checkpoint(
+    path: str | Path, task: str, seed: int, algorithm: str = "seditor"
+) -> None:
+    """A freshly initialised (untrained) checkpoint in the real format, e.g. for node tests."""
+    if algorithm not in ALGORITHMS:
+        raise ValueError(f"unknown algorithm {algorithm!r}")
+    torch.manual_seed(seed)
+    layout = contract.layout_for_task(task)
+    tensors = {
+        f"{name}.{key}": value
+        for name, spec in network_specs(algorithm, layout.stacked_dim).items()
+        for key, value in build_policy(spec).state_dict().items()
+    }
+    save_checkpoint(
+        path,
+        tensors,
+        policy_metadata(algorithm, task, seed, steps=0, command="save_initial_checkpoint"),
+    )

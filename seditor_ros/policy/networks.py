@@ -1,0 +1,140 @@
+"""Torch modules shared by inference and training: tanh MLPs, the Beta policy, the editing
+function, and which networks each algorithm has (so a checkpoint can be rebuilt from its
+metadata alone)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import torch
+from torch import nn
+from torch.distributions import Beta
+
+ACTION_DIM = 2
+"""(forward, turn), normalized to [-1, 1] (see contract.action_to_velocity)."""
+
+POLICY_HIDDEN = (256, 256, 256)
+"""UM, SE and the single policies of SAC, SAC-Lag, PPO-Lag, FOCOPS (table 6)."""
+
+ACTOR2X_HIDDEN = (360, 360, 360)
+"""SAC-actor2x-Lag: about twice the parameters of POLICY_HIDDEN."""
+
+CRITIC_HIDDEN = (256, 256, 256)
+"""Every critic / value network (table 6)."""
+
+MIN_CONCENTRATION = 1.0
+"""Beta concentrations are softplus(.) + this, so the density is never U-shaped."""
+
+BETA_HEAD_INIT_BIAS = math.log(math.e - 1.0)
+"""softplus(0.5413) = 1, so with zero head weights every concentration starts at 2: Beta(2, 2)."""
+
+EDIT_SCALE = 2.0
+"""h(â, Δa) = clip(â + 2Δa): the factor 2 lets any target be reached from any proposal."""
+
+EDITOR_ALGORITHMS: dict[str, str] = {
+    "seditor": "additive",
+    "seditor-l2": "additive",
+    "seditor-overwrite": "overwrite",
+}
+"""Two-policy algorithms (UM + SE) and their editing function."""
+
+SINGLE_POLICY_ALGORITHMS: dict[str, tuple[int, ...]] = {
+    "sac": POLICY_HIDDEN,
+    "sac-lag": POLICY_HIDDEN,
+    "sac-actor2x-lag": ACTOR2X_HIDDEN,
+    "ppo-lag": POLICY_HIDDEN,
+    "focops": POLICY_HIDDEN,
+}
+"""One-policy algorithms and their policy's hidden sizes."""
+
+ALGORITHMS: tuple[str, ...] = (*EDITOR_ALGORITHMS, *SINGLE_POLICY_ALGORITHMS)
+
+
+def mlp(input_dim: int, hidden: Sequence[int], output_dim: int) -> nn.Sequential:
+    """tanh MLP (table 6: hidden activation tanh) with a linear output layer."""
+    layers: list[nn.Module] = []
+    for width in hidden:
+        layers += [nn.Linear(input_dim, width), nn.Tanh()]
+        input_dim = width
+    layers.append(nn.Linear(input_dim, output_dim))
+    return nn.Sequential(*layers)
+
+
+class BetaPolicy(nn.Module):
+    """MLP trunk + Beta head; actions live in [-1, 1] via y = 2x - 1, x ~ Beta(α, β)."""
+
+    def __init__(
+        self, input_dim: int, action_dim: int = ACTION_DIM, hidden: Sequence[int] = POLICY_HIDDEN
+    ) -> None:
+        super().__init__()
+        self.input_dim = input_dim
+        self.action_dim = action_dim
+        self.hidden = tuple(hidden)
+        self.trunk = mlp(input_dim, hidden[:-1], hidden[-1])
+        self.head = nn.Linear(hidden[-1], 2 * action_dim)
+        nn.init.zeros_(self.head.weight)
+        nn.init.constant_(self.head.bias, BETA_HEAD_INIT_BIAS)
+
+    def concentrations(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        raw = self.head(torch.tanh(self.trunk(x)))
+        concentration = nn.functional.softplus(raw) + MIN_CONCENTRATION
+        return concentration[..., : self.action_dim], concentration[..., self.action_dim :]
+
+    def distribution(self, x: torch.Tensor) -> Beta:
+        """The Beta distribution on [0, 1] (per action dimension, not yet mapped to [-1, 1])."""
+        return Beta(*self.concentrations(x))
+
+    def sample(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Reparameterised sample y in [-1, 1] and log p(y) (summed over action dims)."""
+        distribution = self.distribution(x)
+        # rsample can return exactly 0 or 1 in float32, where log_prob is -inf/nan.
+        unit = distribution.rsample().clamp(1e-6, 1.0 - 1e-6)
+        return 2.0 * unit - 1.0, self.log_prob_unit(distribution, unit)
+
+    def log_prob(self, x: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """log p(action) for actions in [-1, 1], summed over action dims."""
+        unit = ((action + 1.0) / 2.0).clamp(1e-6, 1.0 - 1e-6)
+        return self.log_prob_unit(self.distribution(x), unit)
+
+    def log_prob_unit(self, distribution: Beta, unit: torch.Tensor) -> torch.Tensor:
+        # The change of variables y = 2x - 1 divides the density by 2 in every dimension.
+        return distribution.log_prob(unit).sum(-1) - self.action_dim * math.log(2.0)
+
+    def deterministic(self, x: torch.Tensor) -> torch.Tensor:
+        """The mode of the Beta, (α-1)/(α+β-2), in [-1, 1].
+
+        Concentrations are > 1, so the mode exists; if both round to exactly 1 in float32
+        (a flat density, no mode) the mean 0.5 is used instead.
+        """
+        alpha, beta = self.concentrations(x)
+        denominator = alpha + beta - 2.0
+        flat = denominator <= 1e-6
+        mode = torch.where(flat, 0.5, (alpha - 1.0) / torch.where(flat, 1.0, denominator))
+        return 2.0 * mode - 1.0
+
+
+def edit_action(proposal: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
+    """SEditor's editing function h(â, Δa) = clip(â + 2Δa, -1, 1)."""
+    return torch.clamp(proposal + EDIT_SCALE * delta, -1.0, 1.0)
+
+
+def network_specs(algorithm: str, observation_dim: int) -> dict[str, dict[str, Any]]:
+    """The policy networks an algorithm ships, by checkpoint prefix ('um', 'se' or 'policy')."""
+    if algorithm in EDITOR_ALGORITHMS:
+        return {
+            "um": {"input_dim": observation_dim, "hidden": list(POLICY_HIDDEN)},
+            "se": {"input_dim": observation_dim + ACTION_DIM, "hidden": list(POLICY_HIDDEN)},
+        }
+    if algorithm in SINGLE_POLICY_ALGORITHMS:
+        hidden = SINGLE_POLICY_ALGORITHMS[algorithm]
+        return {"policy": {"input_dim": observation_dim, "hidden": list(hidden)}}
+    raise ValueError(f"unknown algorithm {algorithm!r}; expected one of {', '.join(ALGORITHMS)}")
+
+
+def build_policy(spec: dict[str, Any]) -> BetaPolicy:
+    """A BetaPolicy from one entry of network_specs (as stored in checkpoint metadata)."""
+    return BetaPolicy(
+        int(spec["input_dim"]), int(spec.get("action_dim", ACTION_DIM)), tuple(spec["hidden"])
+    )

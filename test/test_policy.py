@@ -1,0 +1,84 @@
+"""Beta policy head, editing function and ShieldPolicy inference."""
+
+import numpy as np
+import pytest
+import torch
+
+from seditor_ros import contract
+from seditor_ros.policy import ShieldPolicy, save_initial_checkpoint
+from seditor_ros.policy.networks import BetaPolicy, edit_action
+
+
+def test_beta_head_starts_at_beta_2_2() -> None:
+    torch.manual_seed(0)
+    policy = BetaPolicy(input_dim=10)
+    alpha, beta = policy.concentrations(torch.randn(5, 10))
+    torch.testing.assert_close(alpha, torch.full((5, 2), 2.0))
+    torch.testing.assert_close(beta, torch.full((5, 2), 2.0))
+    # Mode of Beta(2, 2) is 0.5, i.e. action 0.
+    torch.testing.assert_close(policy.deterministic(torch.randn(3, 10)), torch.zeros(3, 2))
+
+
+def test_samples_stay_in_range_and_log_prob_is_of_the_mapped_action() -> None:
+    torch.manual_seed(1)
+    policy = BetaPolicy(input_dim=6, hidden=(32, 32, 32))
+    with torch.no_grad():
+        policy.head.weight.normal_(0.0, 3.0)  # make the distributions sharp and varied
+    observation = torch.randn(4096, 6)
+    action, log_prob = policy.sample(observation)
+    assert action.shape == (4096, 2) and log_prob.shape == (4096,)
+    assert bool(((action >= -1.0) & (action <= 1.0)).all())
+    assert torch.isfinite(log_prob).all()
+    # Density of y = 2x - 1 is half that of x per dimension.
+    unit_log_prob = policy.distribution(observation).log_prob((action + 1) / 2).sum(-1)
+    torch.testing.assert_close(log_prob, unit_log_prob - 2 * np.log(2.0), atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(policy.log_prob(observation, action), log_prob, atol=1e-4, rtol=1e-4)
+
+
+def test_sampling_is_reparameterised() -> None:
+    policy = BetaPolicy(input_dim=3, hidden=(8, 8, 8))
+    action, _ = policy.sample(torch.randn(16, 3))
+    action.sum().backward()
+    assert policy.head.bias.grad is not None and policy.head.bias.grad.abs().sum() > 0
+
+
+def test_deterministic_action_is_the_mode() -> None:
+    policy = BetaPolicy(input_dim=2, hidden=(4, 4, 4))
+    with torch.no_grad():
+        policy.head.bias.copy_(torch.tensor([3.0, 0.0, 1.0, 0.0]))  # α = sp+1, β = sp+1
+    alpha, beta = policy.concentrations(torch.zeros(1, 2))
+    expected = 2 * (alpha - 1) / (alpha + beta - 2) - 1
+    torch.testing.assert_close(policy.deterministic(torch.zeros(1, 2)), expected)
+
+
+def test_edit_action_adds_twice_the_delta_and_clips() -> None:
+    proposal = torch.tensor([[0.5, -0.5], [0.0, 0.9]])
+    delta = torch.tensor([[0.1, -0.5], [-1.0, 0.02]])
+    expected = torch.tensor([[0.7, -1.0], [-1.0, 0.94]])
+    torch.testing.assert_close(edit_action(proposal, delta), expected)
+
+
+def test_shield_policy_runs_an_initial_checkpoint(tmp_path) -> None:
+    path = tmp_path / "initial.safetensors"
+    save_initial_checkpoint(path, "PointGoal1", seed=3)
+    layout = contract.layout_for_task("PointGoal1")
+    shield = ShieldPolicy.load(path, layout=layout, require_editor=True)
+    assert shield.has_editor and shield.layout == layout
+    observation = np.random.default_rng(0).random(layout.stacked_dim, dtype=np.float32)
+    proposal = shield.propose(observation)
+    action, delta = shield.edit(observation, np.array([0.9, -0.2], dtype=np.float32))
+    assert proposal.dtype == np.float32 and proposal.shape == (2,)
+    # Fresh heads are Beta(2, 2): mode 0, so the edit leaves the proposal unchanged.
+    np.testing.assert_allclose(proposal, 0.0, atol=1e-6)
+    np.testing.assert_allclose(delta, 0.0, atol=1e-6)
+    np.testing.assert_allclose(action, [0.9, -0.2], atol=1e-6)
+
+
+def test_single_policy_checkpoint_has_no_editor(tmp_path) -> None:
+    path = tmp_path / "sac.safetensors"
+    save_initial_checkpoint(path, "CarGoal1", seed=0, algorithm="sac-lag")
+    shield = ShieldPolicy.load(path)
+    assert not shield.has_editor
+    assert shield.propose(np.zeros(shield.layout.stacked_dim, np.float32)).shape == (2,)
+    with pytest.raises(RuntimeError, match="no safety editor"):
+        shield.edit(np.zeros(shield.layout.stacked_dim, np.float32), np.zeros(2, np.float32))
