@@ -1,0 +1,100 @@
+"""Pieces every node shares: declared parameters, checkpoint resolution, the main() runner."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from seditor_ros import contract
+from seditor_ros.policy.checkpoint import CheckpointError
+
+PACKAGE = "seditor_ros"
+
+
+def declare(
+    node: Node,
+    name: str,
+    default: Any,
+    description: str,
+    *,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    read_only: bool = True,
+) -> Any:
+    """Declare a described parameter and return its value.
+
+    A numeric range is enforced by rclpy itself, at start-up (an override out of range
+    raises InvalidParameterValueException) and on every later set.
+    """
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    if minimum is not None:
+        upper = maximum if maximum is not None else 1e9
+        if isinstance(default, int) and not isinstance(default, bool):
+            descriptor.integer_range = [IntegerRange(from_value=int(minimum), to_value=int(upper))]
+        else:
+            descriptor.floating_point_range = [
+                FloatingPointRange(from_value=float(minimum), to_value=float(upper))
+            ]
+    return node.declare_parameter(name, default, descriptor).value
+
+
+def declare_task(node: Node) -> contract.ObservationLayout:
+    """The `task` parameter, which fixes the robot and the observation layout."""
+    task = declare(
+        node,
+        "task",
+        "PointGoal1",
+        f"Task whose robot and lidar groups the sensors describe: {', '.join(contract.TASK_NAMES)}",
+    )
+    return contract.layout_for_task(task)  # ValueError naming the valid tasks
+
+
+def checkpoint_path(parameter_value: str, task: str) -> Path:
+    """The `checkpoint` parameter, or the shipped models/<Task>.safetensors when empty."""
+    if parameter_value:
+        return Path(parameter_value).expanduser()
+    name = f"{contract.parse_task(task).name}.safetensors"
+    try:
+        from ament_index_python.packages import (
+            PackageNotFoundError,
+            get_package_share_directory,
+        )
+
+        return Path(get_package_share_directory(PACKAGE)) / "models" / name
+    except (ImportError, PackageNotFoundError):
+        # Not installed by colcon: the source tree's models/ (pip -e or a checkout).
+        return Path(__file__).resolve().parents[2] / "models" / name
+
+
+def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
+    """rclpy.init, build the node, spin until shutdown; exit code 1 if it refuses to start.
+
+    Refusals (bad checkpoint, invalid parameter) are printed to stderr as one line that
+    names the problem, so `ros2 run` and launch show why the node is not running.
+    """
+    import torch  # the policy nodes' one inference thread: fastest for single edits
+
+    torch.set_num_threads(1)
+    rclpy.init(args=args)
+    try:
+        node = make_node()
+    except (CheckpointError, ParameterException, ValueError) as error:
+        print(f"refusing to start: {error}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 1
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
