@@ -1,0 +1,92 @@
+"""The package builds with colcon into a prefix where `ros2 run seditor_ros safety_editor`
+would find it (ament index marker, then lib/seditor_ros/<exe>), and that executable runs
+with --ros-args and publishes."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist
+from test_nodes_support import RosHarness, random_checkpoint
+
+REPOSITORY = Path(__file__).resolve().parents[1]
+EXECUTABLES = ("safety_editor", "utility_maker", "sim_bridge")
+
+
+@pytest.fixture(scope="module")
+def prefix(tmp_path_factory) -> Path:
+    """`colcon build` (the venv's colcon) into a temporary install base."""
+    work = tmp_path_factory.mktemp("colcon")
+    colcon = Path(sys.executable).with_name("colcon")
+    subprocess.run(
+        [str(colcon), "--log-base", str(work / "log"), "build", "--paths", str(REPOSITORY),
+         "--build-base", str(work / "build"), "--install-base", str(work / "install")],
+        cwd=work, check=True, capture_output=True, timeout=300,
+    )
+    return work / "install" / "seditor_ros"
+
+
+def ros2_run_path(prefix: Path, package: str, executable: str) -> Path:
+    """What `ros2 run` does: the package's prefix from the ament index, then lib/<package>."""
+    from ament_index_python.packages import get_package_prefix
+
+    os.environ["AMENT_PREFIX_PATH"] = str(prefix)
+    try:
+        package_prefix = Path(get_package_prefix(package))
+    finally:
+        del os.environ["AMENT_PREFIX_PATH"]
+    path = package_prefix / "lib" / package / executable
+    assert os.access(path, os.X_OK), f"{path} is not an executable file"
+    return path
+
+
+def test_the_layout_is_what_ros2_run_and_launch_expect(prefix: Path) -> None:
+    assert (prefix / "share/ament_index/resource_index/packages/seditor_ros").is_file()
+    assert (prefix / "share/seditor_ros/package.xml").is_file()
+    for name in ("safety_editor", "utility_maker", "sim_bridge"):
+        assert (prefix / f"share/seditor_ros/config/{name}.yaml").is_file()
+    assert (prefix / "share/seditor_ros/launch/seditor.launch.py").is_file()
+    for executable in EXECUTABLES:
+        assert ros2_run_path(prefix, "seditor_ros", executable).parent == (
+            prefix / "lib/seditor_ros"
+        )
+
+
+def test_the_installed_safety_editor_starts_with_ros_args_and_publishes(
+    prefix: Path, tmp_path: Path
+) -> None:
+    executable = ros2_run_path(prefix, "seditor_ros", "safety_editor")
+    checkpoint = random_checkpoint(tmp_path)
+    # As `source install/setup.bash` would: the installed Python package, the ament index.
+    site_packages = next((prefix / "lib").glob("python3*/site-packages"))
+    env = {**os.environ, "AMENT_PREFIX_PATH": str(prefix), "PYTHONPATH": str(site_packages)}
+    ros = RosHarness()
+    helper = ros.helper_node()
+    commands: list[Twist] = []
+    statuses: list[str] = []
+    helper.create_subscription(Twist, "/shield/cmd_vel", commands.append, 10)
+    helper.create_subscription(
+        DiagnosticArray, "/diagnostics",
+        lambda array: statuses.extend(status.message for status in array.status), 10,
+    )
+    process = subprocess.Popen(
+        [str(executable), "--ros-args", "-r", "__ns:=/shield",
+         "-p", f"checkpoint:={checkpoint}", "-p", "failsafe_rate:=10.0"],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )
+    try:
+        # No sensors and no proposals yet: it must be stopping the robot and saying why.
+        assert ros.spin_until(lambda: len(commands) >= 2, 60.0), "no cmd_vel from the executable"
+        assert ros.spin_until(lambda: any("no message yet" in s for s in statuses), 10.0)
+        assert all(c.linear.x == 0.0 and c.angular.z == 0.0 for c in commands)
+        assert process.poll() is None
+    finally:
+        process.terminate()
+        output = process.communicate(timeout=20)[0]
+        ros.close()
+    assert f"editing PointGoal1 commands with {checkpoint}" in output, output
