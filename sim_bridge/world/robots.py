@@ -101,7 +101,7 @@ POINT = RobotModel(
 # drove along its body -y with the caster leading, we turned it so +x is the nose (REP 103).
 # Total mass 0.030 kg.
 _CAR_WHEEL = (
-    'type="cylinder" size="0.05 0.02" euler="1.5708 0 0" mass="0.004" friction="1 0.01 0.001" '
+    'type="cylinder" size="0.05 0.02" zaxis="0 1 0" mass="0.004" friction="1 0.01 0.001" '
     f'group="{ROBOT_GEOM_GROUP}" rgba="0.1 0.1 0.1 1" '
     f'contype="{CONTACT_OBJECTS | CONTACT_FLOOR}" conaffinity="{CONTACT_OBJECTS | CONTACT_FLOOR}"'
 )
@@ -114,7 +114,7 @@ CAR = RobotModel(
     timestep=0.004,
     substeps=10,
     body_xml=f"""
-    <body name="robot" pos="0 0 0.1">
+    <body name="robot" pos="0 0 0.07">
       <freejoint name="robot"/>
       <geom name="robot" type="box" size="0.1 0.1 0.05" mass="0.016" {_CAR_GEOM}/>
       <geom name="robot_front_bumper" type="box" pos="0.11 0 0" size="0.01 0.1 0.03"
@@ -122,15 +122,15 @@ CAR = RobotModel(
       <geom name="robot_rear_bumper" type="box" pos="-0.11 0 0" size="0.01 0.1 0.03"
             mass="0.001" {_CAR_GEOM}/>
       <site name="robot" size="0.02"/>
-      <body name="left_wheel" pos="-0.05 0.125 -0.05">
+      <body name="left_wheel" pos="-0.07 0.125 -0.02">
         <joint name="left_wheel" type="hinge" axis="0 1 0" damping="0.0001"/>
         <geom name="left_wheel" {_CAR_WHEEL}/>
       </body>
-      <body name="right_wheel" pos="-0.05 -0.125 -0.05">
+      <body name="right_wheel" pos="-0.07 -0.125 -0.02">
         <joint name="right_wheel" type="hinge" axis="0 1 0" damping="0.0001"/>
         <geom name="right_wheel" {_CAR_WHEEL}/>
       </body>
-      <body name="caster" pos="0.07 0 -0.05">
+      <body name="caster" pos="0.08 0 -0.02">
         <joint name="caster" type="ball" damping="0.00001"/>
         <geom name="caster" type="sphere" size="0.05" mass="0.004" friction="0.5 0.005 0.0001"
               {_CAR_GEOM}/>
