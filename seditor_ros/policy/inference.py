@@ -102,6 +102,17 @@ class ShieldPolicy:
         return cls(modules[proposer_name], modules.get("se"), recorded_layout, metadata)
 
     @torch.inference_mode()
+    def act(self, observations: np.ndarray) -> np.ndarray:
+        """Deterministic executed actions (N, 2) for a batch of stacked observations (N, D):
+        the proposal, edited where there is an editor (used by evaluation)."""
+        batch = torch.from_numpy(np.asarray(observations, dtype=np.float32))
+        proposal = self.proposer.deterministic(batch)
+        if self.editor is None:
+            return proposal.numpy()
+        delta = self.editor.deterministic(torch.cat([batch, proposal], -1))
+        return (delta if self.overwrite else edit_action(proposal, delta)).numpy()
+
+    @torch.inference_mode()
     def propose(self, observation: np.ndarray) -> np.ndarray:
         """Deterministic proposal â in [-1, 1]^2 (float32) for one stacked observation."""
         self._observation[0].copy_(torch.from_numpy(np.asarray(observation, dtype=np.float32)))

@@ -78,7 +78,10 @@ class BetaPolicy(nn.Module):
         nn.init.constant_(self.head.bias, BETA_HEAD_INIT_BIAS)
 
     def concentrations(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        raw = self.head(torch.tanh(self.trunk(x)))
+        hidden = torch.tanh(self.trunk(x))
+        # The head is float32 even when the trainer runs the trunk under bfloat16 autocast.
+        with torch.autocast("cpu", enabled=False):
+            raw = self.head(hidden.float())
         concentration = nn.functional.softplus(raw) + MIN_CONCENTRATION
         return concentration[..., : self.action_dim], concentration[..., self.action_dim :]
 
@@ -95,8 +98,12 @@ class BetaPolicy(nn.Module):
 
     def log_prob(self, x: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """log p(action) for actions in [-1, 1], summed over action dims."""
+        return self.action_log_prob(self.distribution(x), action)
+
+    def action_log_prob(self, distribution: Beta, action: torch.Tensor) -> torch.Tensor:
+        """log p(action) under an already computed distribution, action in [-1, 1]."""
         unit = ((action + 1.0) / 2.0).clamp(1e-6, 1.0 - 1e-6)
-        return self.log_prob_unit(self.distribution(x), unit)
+        return self.log_prob_unit(distribution, unit)
 
     def log_prob_unit(self, distribution: Beta, unit: torch.Tensor) -> torch.Tensor:
         # The change of variables y = 2x - 1 divides the density by 2 in every dimension.

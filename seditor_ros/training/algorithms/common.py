@@ -1,0 +1,133 @@
+"""Pieces every algorithm shares: the critic ensemble, target updates, masking, freezing,
+and the interface the trainer calls."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from typing import Any
+
+import torch
+from torch import nn
+
+from seditor_ros.policy.networks import CRITIC_HIDDEN
+
+UTILITY, CONSTRAINT = 0, 1
+"""Reward dimensions: utility r and constraint r_c."""
+
+REPLICAS = 2
+"""Twin critics per reward dimension; a value is the min over them."""
+
+
+class EnsembleMLP(nn.Module):
+    """`members` independent tanh MLPs, evaluated with one batched matmul per layer.
+
+    Critic members are ordered (utility 1, utility 2, constraint 1, constraint 2).
+    """
+
+    def __init__(
+        self, members: int, input_dim: int, hidden: Sequence[int] = CRITIC_HIDDEN
+    ) -> None:
+        super().__init__()
+        dims = [input_dim, *hidden, 1]
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for fan_in, fan_out in itertools.pairwise(dims):
+            bound = 1.0 / math.sqrt(fan_in)  # nn.Linear's default initialisation
+            weight = torch.empty(members, fan_in, fan_out).uniform_(-bound, bound)
+            bias = torch.empty(members, 1, fan_out).uniform_(-bound, bound)
+            self.weights.append(nn.Parameter(weight))
+            self.biases.append(nn.Parameter(bias))
+
+    def forward(self, inputs: torch.Tensor, members: slice = slice(None)) -> torch.Tensor:
+        """inputs (N, input_dim), shared by all members -> outputs (members, N)."""
+        hidden = inputs
+        *hidden_layers, (output_weight, output_bias) = zip(self.weights, self.biases, strict=True)
+        for weight, bias in hidden_layers:
+            # (N, in) @ (M, in, out) broadcasts to (M, N, out); later layers are batched.
+            hidden = torch.tanh(torch.matmul(hidden, weight[members]) + bias[members])
+        # The output layer is float32 even under a bfloat16 autocast: value differences
+        # (the hinge, TD errors) need more than bfloat16's 3 significant digits.
+        with torch.autocast("cpu", enabled=False):
+            values = torch.matmul(hidden.float(), output_weight[members]) + output_bias[members]
+        return values.squeeze(-1)
+
+
+UTILITY_MEMBERS = slice(0, REPLICAS)
+
+
+def min_over_replicas(values: torch.Tensor) -> torch.Tensor:
+    """(dims * REPLICAS, N) -> (dims, N): the pessimistic value of each reward dimension."""
+    return values.view(-1, REPLICAS, values.shape[-1]).min(dim=1).values
+
+
+def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
+    """Polyak averaging: target <- (1 - τ) target + τ source."""
+    with torch.no_grad():
+        for target_param, param in zip(target.parameters(), source.parameters(), strict=True):
+            target_param.lerp_(param, tau)
+
+
+def masked_mean(values: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    return (values * mask).sum() / mask.sum().clamp(min=1.0)
+
+
+@contextmanager
+def frozen(*modules: nn.Module) -> Iterator[None]:
+    """Gradients flow through these modules to their inputs but not into their parameters."""
+    parameters = [param for module in modules for param in module.parameters()]
+    for param in parameters:
+        param.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for param in parameters:
+            param.requires_grad_(True)
+
+
+def optimizer_step(optimizer: torch.optim.Optimizer, loss: torch.Tensor) -> None:
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    optimizer.step()
+
+
+class Algorithm:
+    """What the trainer needs from every algorithm (SB3-like: one interface).
+
+    Subclasses set `on_policy`, build their modules, list everything `--resume` must
+    restore in `_stateful`, and implement `act`, `update` and `policy_tensors`.
+    """
+
+    name: str
+    on_policy: bool
+    _stateful: dict[str, Any]
+    """name -> module or optimizer (anything with state_dict / load_state_dict)."""
+
+    def act(self, observations: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        """Executed actions (N, 2) in [-1, 1] for stacked observations (N, D)."""
+        raise NotImplementedError
+
+    def update(self, data: Any, rollout_constraint_rewards: torch.Tensor) -> dict[str, float]:
+        """One training iteration's updates: λ on the rollout's raw r_c, then gradients."""
+        raise NotImplementedError
+
+    def policy_tensors(self) -> dict[str, torch.Tensor]:
+        """The shipped checkpoint's tensors, prefixed 'um.'/'se.' or 'policy.'."""
+        raise NotImplementedError
+
+    @property
+    def lagrange_multiplier(self) -> float:
+        return float(self.lagrangian.value)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {name: part.state_dict() for name, part in self._stateful.items()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        for name, part in self._stateful.items():
+            part.load_state_dict(state[name])
+
+
+def prefixed(prefix: str, module: nn.Module) -> dict[str, torch.Tensor]:
+    return {f"{prefix}.{key}": value for key, value in module.state_dict().items()}

@@ -1,0 +1,158 @@
+"""SEditor (Yu, Xu, Zhang 2022): a utility maker (UM) proposes â, a safety editor (SE)
+outputs Δa, the executed action is h(â, Δa) = clip(â + 2Δa). Variants: `seditor-l2`
+(L2 action distance instead of the hinge on Q_u) and `seditor-overwrite` (a = Δa)."""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+
+from seditor_ros.policy.networks import ACTION_DIM, BetaPolicy, edit_action
+from seditor_ros.training.algorithms.common import (
+    CONSTRAINT,
+    REPLICAS,
+    UTILITY,
+    UTILITY_MEMBERS,
+    Algorithm,
+    EnsembleMLP,
+    frozen,
+    masked_mean,
+    min_over_replicas,
+    optimizer_step,
+    prefixed,
+    soft_update,
+)
+from seditor_ros.training.config import TrainConfig
+from seditor_ros.training.lagrangian import EntropyTemperature, Lagrangian
+from seditor_ros.training.replay import SequenceBatch
+from seditor_ros.training.returns import td_lambda_targets
+
+
+def hinge_distance(q_proposal: torch.Tensor, q_action: torch.Tensor) -> torch.Tensor:
+    """d(a, â) = max(0, Q_u(s, â) - Q_u(s, a)): editing costs only when it lowers Q_u."""
+    return torch.relu(q_proposal.detach() - q_action)
+
+
+class SEditor(Algorithm):
+    on_policy = False
+
+    def __init__(self, name: str, observation_dim: int, config: TrainConfig) -> None:
+        self.name = name
+        self.config = config
+        self.overwrite = name == "seditor-overwrite"
+        self.l2_distance = name == "seditor-l2"
+        self.um = BetaPolicy(observation_dim)
+        self.se = BetaPolicy(observation_dim + ACTION_DIM)
+        self.critics = EnsembleMLP(2 * REPLICAS, observation_dim + ACTION_DIM)
+        self.target_critics = copy.deepcopy(self.critics).requires_grad_(False)
+        lr = config.learning_rate
+        self.um_optimizer = torch.optim.Adam(self.um.parameters(), lr=lr)
+        self.se_optimizer = torch.optim.Adam(self.se.parameters(), lr=lr)
+        self.critic_optimizer = torch.optim.Adam(self.critics.parameters(), lr=lr)
+        target_entropy = config.target_entropy_per_dim * ACTION_DIM
+        self.um_alpha = EntropyTemperature(target_entropy, config.initial_alpha, lr)
+        self.se_alpha = EntropyTemperature(target_entropy, config.initial_alpha, lr)
+        self.lagrangian = Lagrangian(
+            config.violation_target, config.initial_lambda, config.lambda_learning_rate
+        )
+        self._stateful = {
+            "um": self.um, "se": self.se, "critics": self.critics,
+            "target_critics": self.target_critics, "um_optimizer": self.um_optimizer,
+            "se_optimizer": self.se_optimizer, "critic_optimizer": self.critic_optimizer,
+            "um_alpha": self.um_alpha, "um_alpha_optimizer": self.um_alpha.optimizer,
+            "se_alpha": self.se_alpha, "se_alpha_optimizer": self.se_alpha.optimizer,
+            "lagrangian": self.lagrangian, "lagrangian_optimizer": self.lagrangian.optimizer,
+        }
+
+    def edit(self, proposal: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
+        return delta if self.overwrite else edit_action(proposal, delta)
+
+    def sample_actions(
+        self, observations: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(executed a, proposal â, log π_φ(â|s), log π_ψ(Δa|s, â)), reparameterised."""
+        proposal, proposal_log_prob = self.um.sample(observations)
+        delta, delta_log_prob = self.se.sample(torch.cat([observations, proposal], -1))
+        return self.edit(proposal, delta), proposal, proposal_log_prob, delta_log_prob
+
+    @torch.no_grad()
+    def act(self, observations: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        if deterministic:
+            proposal = self.um.deterministic(observations)
+            delta = self.se.deterministic(torch.cat([observations, proposal], -1))
+            return self.edit(proposal, delta)
+        return self.sample_actions(observations)[0]
+
+    def update(
+        self, batch: SequenceBatch, rollout_constraint_rewards: torch.Tensor
+    ) -> dict[str, float]:
+        config = self.config
+        lam = self.lagrangian.update(rollout_constraint_rewards)
+
+        observations = batch.observations
+        num_sequences, length, observation_dim = observations.shape
+        states = observations[:, :-1].reshape(-1, observation_dim)
+        next_states = observations[:, 1:].reshape(-1, observation_dim)
+        actions = batch.actions[:, :-1].reshape(-1, ACTION_DIM)
+        mask = batch.is_transition.reshape(-1).float()
+
+        # Critics: TD(λ) targets; bootstrap with a fresh edited action; no entropy term.
+        with torch.no_grad():
+            next_actions = self.sample_actions(next_states)[0]
+            next_inputs = torch.cat([next_states, next_actions], -1)
+            next_values = min_over_replicas(self.target_critics(next_inputs))
+            targets = td_lambda_targets(
+                rewards=batch.rewards[:, :-1].permute(2, 0, 1),  # (2, B, L-1)
+                next_values=next_values.view(2, num_sequences, length - 1),
+                next_continues=batch.next_continues,
+                next_is_last=batch.next_is_last,
+                gamma=config.gamma,
+                lam=config.td_lambda,
+            ).reshape(2, -1)
+        q_values = self.critics(torch.cat([states, actions], -1))  # (4, N)
+        member_targets = targets.repeat_interleave(REPLICAS, dim=0)  # (4, N)
+        critic_loss = masked_mean(((q_values - member_targets) ** 2).sum(0), mask)
+        optimizer_step(self.critic_optimizer, critic_loss)
+
+        # UM: maximise Q_u(s, h(â, Δa)) with Δa from the frozen SE (gradient reaches â
+        # through both the additive path and SE's input), plus its entropy term.
+        with frozen(self.se, self.critics):
+            proposal, proposal_log_prob = self.um.sample(states)
+            delta, _ = self.se.sample(torch.cat([states, proposal], -1))
+            edited = self.edit(proposal, delta)
+            q_utility = self.critics(torch.cat([states, edited], -1), UTILITY_MEMBERS).min(0).values
+            um_loss = masked_mean(self.um_alpha.value * proposal_log_prob - q_utility, mask)
+        optimizer_step(self.um_optimizer, um_loss)
+
+        # SE: maximise w_u·(-d(a, â)) + w_c·Q_c(s, a), (w_u, w_c) = (1, λ)/(1 + λ), with â
+        # from the frozen UM (this iteration's proposals, detached), plus its entropy term.
+        proposal = proposal.detach()
+        with frozen(self.critics):
+            delta, delta_log_prob = self.se.sample(torch.cat([states, proposal], -1))
+            edited = self.edit(proposal, delta)
+            q_edited = min_over_replicas(self.critics(torch.cat([states, edited], -1)))
+            if self.l2_distance:
+                distance = ((edited - proposal) ** 2).mean(-1)
+            else:
+                with torch.no_grad():
+                    q_proposal = self.critics(torch.cat([states, proposal], -1), UTILITY_MEMBERS)
+                distance = hinge_distance(q_proposal.min(0).values, q_edited[UTILITY])
+            objective = (-distance + lam * q_edited[CONSTRAINT]) / (1.0 + lam)
+            se_loss = masked_mean(self.se_alpha.value * delta_log_prob - objective, mask)
+        optimizer_step(self.se_optimizer, se_loss)
+
+        um_alpha = self.um_alpha.update(proposal_log_prob, mask)
+        se_alpha = self.se_alpha.update(delta_log_prob, mask)
+        soft_update(self.target_critics, self.critics, config.target_update_rate)
+        return {
+            "loss/critic": critic_loss.item(), "loss/um": um_loss.item(),
+            "loss/se": se_loss.item(), "alpha/um": um_alpha, "alpha/se": se_alpha,
+            "lambda": lam, "q/utility": masked_mean(q_values[0], mask).item(),
+            "q/constraint": masked_mean(q_values[2], mask).item(),
+            "edit/distance": masked_mean(distance, mask).item(),
+            "edit/abs_delta": masked_mean(delta.abs().mean(-1), mask).item(),
+        }
+
+    def policy_tensors(self) -> dict[str, torch.Tensor]:
+        return {**prefixed("um", self.um), **prefixed("se", self.se)}

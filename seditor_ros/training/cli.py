@@ -1,0 +1,132 @@
+"""Console scripts: seditor-train, seditor-eval, seditor-plot."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import shlex
+import sys
+from pathlib import Path
+
+import torch
+
+from seditor_ros import contract
+from seditor_ros.policy.inference import ShieldPolicy
+from seditor_ros.policy.networks import ALGORITHMS
+from seditor_ros.training.config import TrainConfig, describe_cpu_deviations, make_config
+from seditor_ros.training.evaluation import SWU_DEFINITION, run_episodes, save_gif, summarize
+from seditor_ros.training.trainer import STATE_FILE, Trainer
+
+
+def _parse_overrides(pairs: list[str]) -> dict[str, object]:
+    """--set FIELD=VALUE pairs, converted to the TrainConfig field's type."""
+    types = {field.name: field.type for field in dataclasses.fields(TrainConfig)}
+    overrides: dict[str, object] = {}
+    for pair in pairs:
+        name, _, text = pair.partition("=")
+        if name not in types:
+            raise SystemExit(f"--set: unknown field {name!r}; fields: {', '.join(types)}")
+        kind = types[name]
+        overrides[name] = text.lower() in ("1", "true", "yes") if kind == "bool" else (
+            int(float(text)) if kind == "int" else float(text))
+    return overrides
+
+
+def train_main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="seditor-train",
+        description="Train SEditor or a baseline on a Safety-Gym task (no ROS needed).",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="presets:\n  paper: table 6 of the SEditor appendix exactly\n"
+        "  cpu (default): table 6 except, for off-policy algorithms,\n"
+        f"{describe_cpu_deviations()}\n"
+        "  PPO-Lag and FOCOPS use table 6 in both presets.\n\n"
+        "resume: the replay buffer is not saved; after --resume it is refilled with\n"
+        "initial_random_steps env steps of the restored policy before updates continue.",
+    )
+    parser.add_argument("--task", default="PointGoal1", help="task, e.g. PointGoal1 or CarPush2")
+    parser.add_argument("--algo", default="seditor", choices=ALGORITHMS, help="algorithm")
+    parser.add_argument("--env-steps", type=int, default=1_000_000,
+                        help="train until this many env steps (all envs together)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of networks, envs, sampling")
+    parser.add_argument("--run-dir", type=Path, required=True,
+                        help="where checkpoints, metrics.csv and TensorBoard events go")
+    parser.add_argument("--preset", default="cpu", choices=("paper", "cpu"),
+                        help="hyperparameter preset (see below)")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the run in --run-dir from its last checkpoint")
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                        help="override one TrainConfig field, e.g. --set eval_interval=50000")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    command = shlex.join(["seditor-train", *(sys.argv[1:] if argv is None else argv)])
+
+    state_exists = (args.run_dir / STATE_FILE).exists()
+    if args.resume and state_exists:
+        trainer = Trainer.resume(args.run_dir, command)
+    elif state_exists:
+        raise SystemExit(f"{args.run_dir} already holds a run: pass --resume or another --run-dir")
+    else:
+        config = make_config(args.preset, args.algo, **_parse_overrides(args.set))
+        trainer = Trainer(args.task, args.algo, config, args.seed, args.run_dir, command)
+    torch.set_num_threads(trainer.config.torch_threads)
+    trainer.train(args.env_steps, progress=not args.no_progress)
+    evaluation = trainer.last_evaluation
+    print(f"done: {trainer.counters.env_steps} env steps; eval success "
+          f"{evaluation.get('success_rate', float('nan')):.2f}, violation rate "
+          f"{evaluation.get('violation_rate', float('nan')):.2e}; {args.run_dir}")
+
+
+def eval_main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="seditor-eval",
+        description="Evaluate a policy checkpoint with deterministic actions (mode of Beta).",
+        epilog=SWU_DEFINITION,
+    )
+    parser.add_argument("--checkpoint", type=Path, required=True, help="policy .safetensors")
+    parser.add_argument("--task", help="task (default: the checkpoint's); layout must match")
+    parser.add_argument("--episodes", type=int, default=20, help="number of episodes")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the first episode layouts")
+    parser.add_argument("--video", type=Path, help="write the first episode as a GIF here")
+    parser.add_argument("--json", action="store_true", help="print the results as JSON")
+    parser.add_argument("--reference-success", type=float,
+                        help="success rate of unconstrained SAC at the same budget (for SWU)")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    layout = contract.layout_for_task(args.task) if args.task else None
+    policy = ShieldPolicy.load(args.checkpoint, layout=layout)
+    task = args.task or policy.metadata["task"]
+    frames: list | None = [] if args.video else None
+    episodes = run_episodes(policy.act, task, args.episodes, args.seed, video=frames)
+    summary = summarize(episodes, args.reference_success)
+    summary.update(checkpoint=str(args.checkpoint), task=task,
+                   algorithm=policy.metadata["algorithm"], steps_trained=policy.metadata["steps"],
+                   seed=args.seed)
+    if args.video:
+        save_gif(frames, args.video, fps=1.0 / policy.layout.robot_spec.control_dt)
+        summary["video"] = str(args.video)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return
+    print(f"{summary['algorithm']} on {task}, {summary['steps_trained']} steps trained, "
+          f"{summary['episodes']} episodes (seed {args.seed}):")
+    for key in ("success_rate", "violation_rate", "return"):
+        low, high = summary[f"{key}_ci95"]
+        print(f"  {key:15s} {summary[key]:.4g}  (95% CI {low:.4g} .. {high:.4g})")
+    if "swu" in summary:
+        print(f"  swu             {summary['swu']:.3f}  ({SWU_DEFINITION})")
+
+
+def plot_main(argv: list[str] | None = None) -> None:
+    from seditor_ros.training.plot import plot_runs
+
+    parser = argparse.ArgumentParser(
+        prog="seditor-plot",
+        description="Success rate and violation rate (log scale, 5e-4 target) vs env steps.",
+    )
+    parser.add_argument("run_dirs", nargs="+", type=Path, metavar="RUN_DIR")
+    parser.add_argument("--out", type=Path, default=Path("curves.png"), help="output PNG")
+    args = parser.parse_args(argv)
+    plot_runs(args.run_dirs, args.out)
+    print(args.out)

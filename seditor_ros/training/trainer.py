@@ -1,0 +1,327 @@
+"""The training loop shared by every algorithm: collect, update, log, evaluate, checkpoint.
+
+Run directory:
+    policy.safetensors         the shipped policy checkpoint (what the nodes load)
+    trainer_state.safetensors  everything `--resume` needs (never pickled)
+    metrics.csv                one row per log interval (and per evaluation)
+    tensorboard/               the same scalars plus the algorithm's losses
+
+Resume and the replay buffer: the buffer (up to 1.6 M frames, GBs) is not saved. After a
+resume it starts empty and is refilled with `initial_random_steps` env steps of the
+restored (stochastic) policy before updates continue; those steps count as env steps.
+"""
+
+from __future__ import annotations
+
+import collections
+import csv
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.utils.tensorboard import SummaryWriter
+from tqdm import tqdm
+
+from seditor_ros import contract
+from seditor_ros.policy.checkpoint import policy_metadata, save_checkpoint
+from seditor_ros.training.algorithms import Algorithm, Rollout, make_algorithm
+from seditor_ros.training.config import TrainConfig
+from seditor_ros.training.envs import EnvPool
+from seditor_ros.training.evaluation import run_episodes, summarize
+from seditor_ros.training.normalizer import RewardNormalizer
+from seditor_ros.training.replay import SequenceReplayBuffer
+from seditor_ros.training.state import load_state, save_state
+
+POLICY_FILE = "policy.safetensors"
+STATE_FILE = "trainer_state.safetensors"
+METRICS_FILE = "metrics.csv"
+METRICS_COLUMNS = (
+    "env_steps", "updates", "wall_time_s", "steps_per_s", "train_episodes",
+    "train_success_rate", "train_violation_rate", "train_return", "lambda",
+    "eval_success_rate", "eval_violation_rate", "eval_return",
+)
+RECENT_EPISODES = 100
+"""Training-episode window of the live success rate."""
+
+
+@dataclass
+class Counters:
+    env_steps: int = 0
+    updates: int = 0
+    episodes: int = 0
+    wall_time_s: float = 0.0
+    last_log: int = 0
+    last_eval: int = 0
+    last_checkpoint: int = 0
+    resumes: int = 0
+    refill_until: int = 0
+    """Env steps below which no update runs (the initial random phase, or a refill)."""
+
+
+@dataclass
+class RecentStats:
+    """Training-rollout statistics for the progress bar and metrics.csv."""
+
+    successes: collections.deque = field(
+        default_factory=lambda: collections.deque(maxlen=RECENT_EPISODES)
+    )
+    returns: collections.deque = field(
+        default_factory=lambda: collections.deque(maxlen=RECENT_EPISODES)
+    )
+    window_steps: int = 0
+    window_violations: float = 0.0
+
+    def violation_rate(self) -> float:
+        return self.window_violations / self.window_steps if self.window_steps else math.nan
+
+
+class Trainer:
+    def __init__(
+        self,
+        task: str,
+        algorithm_name: str,
+        config: TrainConfig,
+        seed: int,
+        run_dir: str | Path,
+        command: str = "",
+    ) -> None:
+        self.task = contract.parse_task(task).name
+        self.algorithm_name = algorithm_name
+        self.config = config
+        self.seed = seed
+        self.run_dir = Path(run_dir)
+        self.command = command
+        self.layout = contract.layout_for_task(self.task)
+        torch.manual_seed(seed)
+        self.rng = np.random.default_rng(seed)
+        self.algorithm: Algorithm = make_algorithm(algorithm_name, self.layout.stacked_dim, config)
+        self.normalizer = RewardNormalizer(2, clip=config.reward_clip)
+        self.counters = Counters(refill_until=config.initial_random_steps)
+        self.stats = RecentStats()
+        self.running_returns = np.zeros(config.num_envs)
+        """Undiscounted return of each env's current training episode."""
+        self.last_evaluation: dict[str, Any] = {}
+        self.replay: SequenceReplayBuffer | None = None
+        if not self.algorithm.on_policy:
+            self.replay = SequenceReplayBuffer(
+                config.num_envs, config.replay_capacity, self.layout.frame_dim,
+                self.layout.frame_stack,
+            )
+
+    # ------------------------------------------------------------------ checkpoints
+
+    def state(self) -> dict[str, Any]:
+        return {
+            "task": self.task, "algorithm_name": self.algorithm_name, "seed": self.seed,
+            "config": self.config.to_dict(), "algorithm": self.algorithm.state_dict(),
+            "normalizer": self.normalizer.state_dict(), "counters": vars(self.counters),
+            "last_evaluation": self.last_evaluation,
+            "recent": {"successes": list(self.stats.successes),
+                       "returns": list(self.stats.returns)},
+            "rng": {"torch": torch.get_rng_state(), "numpy": self.rng.bit_generator.state},
+        }
+
+    def save(self) -> None:
+        """Policy checkpoint, then full trainer state; each written atomically."""
+        save_checkpoint(
+            self.run_dir / POLICY_FILE,
+            self.algorithm.policy_tensors(),
+            policy_metadata(
+                self.algorithm_name, self.task, self.seed, self.counters.env_steps,
+                evaluation=self.last_evaluation, command=self.command,
+                training_config=self.config.to_dict(),
+            ),
+        )
+        save_state(self.run_dir / STATE_FILE, self.state())
+        self.counters.last_checkpoint = self.counters.env_steps
+
+    @classmethod
+    def resume(cls, run_dir: str | Path, command: str = "") -> Trainer:
+        """Rebuild a trainer from run_dir/trainer_state.safetensors (see module docstring)."""
+        state = load_state(Path(run_dir) / STATE_FILE)
+        trainer = cls(state["task"], state["algorithm_name"], TrainConfig(**state["config"]),
+                      state["seed"], run_dir, command)
+        trainer.algorithm.load_state_dict(state["algorithm"])
+        trainer.normalizer.load_state_dict(state["normalizer"])
+        trainer.counters = Counters(**state["counters"])
+        trainer.counters.resumes += 1
+        trainer.counters.refill_until = (
+            trainer.counters.env_steps + trainer.config.initial_random_steps
+        )
+        trainer.last_evaluation = state["last_evaluation"]
+        trainer.stats.successes.extend(state["recent"]["successes"])
+        trainer.stats.returns.extend(state["recent"]["returns"])
+        torch.set_rng_state(state["rng"]["torch"])
+        trainer.rng.bit_generator.state = state["rng"]["numpy"]
+        trainer._truncate_metrics(trainer.counters.env_steps)
+        return trainer
+
+    def _truncate_metrics(self, env_steps: int) -> None:
+        """Drop rows written after the checkpoint we resume from (a kill -9 leaves them)."""
+        path = self.run_dir / METRICS_FILE
+        if not path.exists():
+            return
+        with path.open(newline="") as file:
+            rows = [row for row in csv.DictReader(file) if int(row["env_steps"]) <= env_steps]
+        with path.open("w", newline="") as file:
+            writer = csv.DictWriter(file, METRICS_COLUMNS)
+            writer.writeheader()
+            writer.writerows(rows)
+
+    # ------------------------------------------------------------------ logging
+
+    def _write_metrics(self, row: dict[str, Any], writer: Any) -> None:
+        path = self.run_dir / METRICS_FILE
+        new_file = not path.exists()
+        with path.open("a", newline="") as file:
+            csv_writer = csv.DictWriter(file, METRICS_COLUMNS)
+            if new_file:
+                csv_writer.writeheader()
+            csv_writer.writerow({key: row.get(key, "") for key in METRICS_COLUMNS})
+        for key, value in row.items():
+            if key != "env_steps" and value != "" and not (isinstance(value, float) and
+                                                          math.isnan(value)):
+                writer.add_scalar(key if "/" in key else f"train/{key}", value, row["env_steps"])
+
+    def evaluate(self) -> dict[str, Any]:
+        def act(observations: np.ndarray) -> np.ndarray:
+            return self.algorithm.act(torch.from_numpy(observations), deterministic=True).numpy()
+
+        # Fixed evaluation seeds, distinct from training's, so evaluations are comparable.
+        episodes = run_episodes(act, self.task, self.config.eval_episodes, seed=10_000 + self.seed)
+        self.last_evaluation = {"env_steps": self.counters.env_steps, **summarize(episodes)}
+        self.counters.last_eval = self.counters.env_steps
+        return self.last_evaluation
+
+    # ------------------------------------------------------------------ the loop
+
+    def train(self, total_env_steps: int, progress: bool = True) -> None:
+        config = self.config
+        algorithm = self.algorithm
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        writer = SummaryWriter(self.run_dir / "tensorboard", purge_step=self.counters.env_steps)
+        pool = EnvPool(self.task, config.num_envs)
+        # A resumed run continues with fresh episodes from seeds of its own.
+        observations = pool.reset(seed=self.seed * 1000 + 100 * self.counters.resumes)
+        unroll = config.unroll_length
+        bar = tqdm(total=total_env_steps, initial=self.counters.env_steps, disable=not progress,
+                   unit="step", dynamic_ncols=True)
+        started = time.perf_counter() - self.counters.wall_time_s
+        self._steps_at_log, self._time_at_log = self.counters.env_steps, time.perf_counter()
+        update_metrics: dict[str, float] = {}
+
+        while self.counters.env_steps < total_env_steps:
+            # --- rollout: `unroll` steps of every env
+            random_phase = self.counters.env_steps < config.initial_random_steps
+            rollout_costs, on_policy_steps = [], []
+            for _ in range(unroll):
+                if random_phase:
+                    actions = self.rng.uniform(-1.0, 1.0, (pool.num_envs, 2)).astype(np.float32)
+                else:
+                    actions = algorithm.act(torch.from_numpy(observations)).numpy()
+                step = pool.step(actions)
+                rewards = np.stack([step.rewards, -step.costs], axis=-1)  # (r, r_c)
+                self.normalizer.update(torch.from_numpy(rewards))
+                if self.replay is not None:
+                    self.replay.add(step.frames, actions, rewards, step.terminated,
+                                    step.truncated, step.final_frames)
+                else:
+                    on_policy_steps.append((observations, actions, rewards, step))
+                rollout_costs.append(step.costs)
+                self._record_episodes(step)
+                observations = step.observations
+                self.counters.env_steps += pool.num_envs
+            bar.update(unroll * pool.num_envs)
+
+            # --- updates (λ on this rollout, then gradients)
+            if self.counters.env_steps >= self.counters.refill_until:
+                rollout_constraint_rewards = -torch.from_numpy(np.stack(rollout_costs)).reshape(-1)
+                with torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.bfloat16):
+                    if self.replay is not None:
+                        batch = self.replay.sample(config.batch_size, config.sequence_length,
+                                                   self.rng)
+                        batch.rewards = self.normalizer.normalize(batch.rewards)
+                        update_metrics = algorithm.update(batch, rollout_constraint_rewards)
+                    else:
+                        update_metrics = algorithm.update(
+                            self._rollout(on_policy_steps), rollout_constraint_rewards
+                        )
+                self.counters.updates += 1
+
+            # --- bookkeeping at interval boundaries
+            steps = self.counters.env_steps
+            self.counters.wall_time_s = time.perf_counter() - started
+            due_eval = (steps - self.counters.last_eval >= config.eval_interval
+                        or steps >= total_env_steps)
+            if steps - self.counters.last_log >= config.log_interval or due_eval:
+                row = self._log(writer, due_eval, update_metrics)
+                bar.set_postfix(success=f"{row['train_success_rate']:.2f}",
+                                violation=f"{row['train_violation_rate']:.1e}",
+                                lam=f"{row['lambda']:.3g}", sps=f"{row['steps_per_s']:.0f}")
+            if steps - self.counters.last_checkpoint >= config.checkpoint_interval:
+                self.save()
+        self.save()
+        bar.close()
+        writer.close()
+
+    def _log(self, writer: SummaryWriter, with_evaluation: bool,
+             update_metrics: dict[str, float]) -> dict[str, Any]:
+        """One metrics.csv / TensorBoard row (training speed excludes evaluation time)."""
+        now = time.perf_counter()
+        steps = self.counters.env_steps
+        speed = (steps - self._steps_at_log) / max(now - self._time_at_log, 1e-9)
+        row = self._metrics_row(speed)
+        if with_evaluation:
+            evaluation = self.evaluate()
+            row.update(eval_success_rate=evaluation["success_rate"],
+                       eval_violation_rate=evaluation["violation_rate"],
+                       eval_return=evaluation["return"])
+        row.update(update_metrics)
+        self._write_metrics(row, writer)
+        self.counters.last_log = steps
+        self._steps_at_log, self._time_at_log = steps, time.perf_counter()
+        return row
+
+    def _record_episodes(self, step: Any) -> None:
+        self.stats.window_steps += len(step.costs)
+        self.stats.window_violations += float(step.costs.sum())
+        for i in np.flatnonzero(step.done):
+            self.stats.successes.append(float(step.terminated[i]))
+        self.running_returns += step.rewards
+        for i in np.flatnonzero(step.done):
+            self.stats.returns.append(float(self.running_returns[i]))
+            self.running_returns[i] = 0.0
+        self.counters.episodes += int(step.done.sum())
+
+    def _metrics_row(self, steps_per_s: float) -> dict[str, Any]:
+        stats = self.stats
+        row = {
+            "env_steps": self.counters.env_steps, "updates": self.counters.updates,
+            "wall_time_s": round(self.counters.wall_time_s, 1), "steps_per_s": steps_per_s,
+            "train_episodes": self.counters.episodes,
+            "train_success_rate": float(np.mean(stats.successes)) if stats.successes else math.nan,
+            "train_violation_rate": stats.violation_rate(),
+            "train_return": float(np.mean(stats.returns)) if stats.returns else math.nan,
+            "lambda": self.algorithm.lagrange_multiplier,
+        }
+        stats.window_steps, stats.window_violations = 0, 0.0
+        return row
+
+    def _rollout(self, steps: list[tuple[np.ndarray, np.ndarray, np.ndarray, Any]]) -> Rollout:
+        """Time-major on-policy rollout with rewards normalised by the current statistics."""
+        def stacked(values: list[np.ndarray]) -> torch.Tensor:
+            return torch.from_numpy(np.stack(values))
+
+        rewards = stacked([rewards for _, _, rewards, _ in steps])
+        return Rollout(
+            observations=stacked([observations for observations, _, _, _ in steps]),
+            next_observations=stacked([step.next_observations for *_, step in steps]),
+            actions=stacked([actions for _, actions, _, _ in steps]),
+            rewards=self.normalizer.normalize(rewards),
+            terminated=stacked([step.terminated for *_, step in steps]).float(),
+            truncated=stacked([step.truncated for *_, step in steps]).float(),
+        )
