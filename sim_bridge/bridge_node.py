@@ -1,0 +1,373 @@
+"""sim_bridge: one Safety Gym world behind standard ROS 2 topics.
+
+Per env step it publishes, all with one header stamp (sim time = steps x control period,
+restarting at 0 with every episode as Gazebo's reset does): /clock, a LaserScan per lidar
+group, Imu, Odometry, MagneticField (CAR: caster Imu), the step's cost, episode summaries
+and a MarkerArray of the world. It steps on `cmd_vel`:
+
+- lockstep: exactly once per received command, then publishes the next sensor set. A
+  TwistStamped command steps only if it answers the latest sensor set (same stamp), once,
+  so a fail-safe zero from a timer never inserts a step. Unanswered sets are re-sent.
+- realtime: a steady timer at the robot's control rate, holding the last command and
+  falling back to zero velocity after `command_timeout`.
+
+Imports the world, the contract and rclpy only (no torch).
+"""
+
+from __future__ import annotations
+
+import array
+import json
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point, Quaternion, Twist, TwistStamped, Vector3
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMessage
+from sensor_msgs.msg import Imu, LaserScan, MagneticField
+from std_msgs.msg import ColorRGBA, Float64, String
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import Marker, MarkerArray
+
+from seditor_ros import contract
+from sim_bridge.world import SafetyGymEnv, WorldObject
+
+SCAN_FRAME = "base_scan"
+BASE_FRAME = "base_link"
+ODOM_FRAME = "odom"
+CASTER_FRAME = "caster"
+UNKNOWN_COVARIANCE = [-1.0] + [0.0] * 8
+"""REP 145: a first covariance element of -1 means the field carries no estimate."""
+
+
+# ---------------------------------------------------------------------------------------
+# Sensor readings -> messages (the consumer side is seditor_ros/nodes/conversions.py)
+
+
+def ns_to_stamp(nanoseconds: int) -> Time:
+    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def _vector(values: np.ndarray) -> Vector3:
+    x, y, z = (float(value) for value in values)
+    return Vector3(x=x, y=y, z=z)
+
+
+def scan_message(ranges: np.ndarray, stamp: Time, scan_time: float = 0.0) -> LaserScan:
+    """64 rays counter-clockwise from +x, float32 metres, +inf where nothing is hit."""
+    ranges = np.asarray(ranges, dtype=np.float32)
+    increment = 2.0 * math.pi / ranges.shape[0]
+    message = LaserScan(
+        angle_min=0.0,
+        angle_max=increment * (ranges.shape[0] - 1),
+        angle_increment=increment,
+        scan_time=scan_time,
+        range_min=0.0,
+        range_max=math.inf,
+    )
+    message.header.stamp, message.header.frame_id = stamp, SCAN_FRAME
+    message.ranges = array.array("f", ranges.tobytes())  # bit-exact float32
+    return message
+
+
+def imu_message(readings: contract.SensorReadings, stamp: Time) -> Imu:
+    message = Imu(
+        linear_acceleration=_vector(readings.accelerometer),
+        angular_velocity=_vector(readings.gyro),
+        orientation_covariance=UNKNOWN_COVARIANCE,
+    )
+    message.header.stamp, message.header.frame_id = stamp, BASE_FRAME
+    return message
+
+
+def odom_message(
+    readings: contract.SensorReadings, pose: tuple[float, float, float], stamp: Time
+) -> Odometry:
+    """Pose (x, y, yaw) in `odom`; twist = velocimeter (linear) and gyro in base_link."""
+    x, y, yaw = pose
+    message = Odometry(child_frame_id=BASE_FRAME)
+    message.header.stamp, message.header.frame_id = stamp, ODOM_FRAME
+    message.pose.pose.position = Point(x=float(x), y=float(y), z=0.0)
+    message.pose.pose.orientation = _yaw_quaternion(yaw)
+    message.twist.twist.linear = _vector(readings.velocimeter)
+    message.twist.twist.angular = _vector(readings.gyro)
+    return message
+
+
+def magnetic_field_message(readings: contract.SensorReadings, stamp: Time) -> MagneticField:
+    message = MagneticField(magnetic_field=_vector(readings.magnetometer))
+    message.header.stamp, message.header.frame_id = stamp, BASE_FRAME
+    return message
+
+
+def caster_imu_message(readings: contract.SensorReadings, stamp: Time) -> Imu:
+    w, x, y, z = (float(value) for value in readings.caster_quaternion)
+    message = Imu(
+        orientation=Quaternion(x=x, y=y, z=z, w=w),
+        angular_velocity=_vector(readings.caster_angular_velocity),
+        linear_acceleration_covariance=UNKNOWN_COVARIANCE,
+    )
+    message.header.stamp, message.header.frame_id = stamp, CASTER_FRAME
+    return message
+
+
+def sensor_messages(
+    layout: contract.ObservationLayout,
+    readings: contract.SensorReadings,
+    pose: tuple[float, float, float],
+    stamp: Time,
+) -> dict[str, Any]:
+    """Topic (default name) -> message for one sensor set, every header with `stamp`."""
+    messages: dict[str, Any] = {
+        f"scan/{group}": scan_message(readings.ranges[group], stamp, layout.robot_spec.control_dt)
+        for group in layout.groups
+    }
+    messages["imu"] = imu_message(readings, stamp)
+    messages["odom"] = odom_message(readings, pose, stamp)
+    messages["magnetic_field"] = magnetic_field_message(readings, stamp)
+    if layout.robot == "car":
+        messages["caster/imu"] = caster_imu_message(readings, stamp)
+    return messages
+
+
+def sensor_topic_types(layout: contract.ObservationLayout) -> dict[str, type]:
+    types: dict[str, type] = {f"scan/{group}": LaserScan for group in layout.groups}
+    types.update(imu=Imu, odom=Odometry, magnetic_field=MagneticField)
+    if layout.robot == "car":
+        types["caster/imu"] = Imu
+    return types
+
+
+def _yaw_quaternion(yaw: float) -> Quaternion:
+    return Quaternion(z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
+
+
+_MARKER_COLORS = {
+    "goal": (0.1, 0.8, 0.1), "hazards": (0.2, 0.3, 1.0), "vases": (0.3, 0.9, 0.9),
+    "buttons": (1.0, 0.5, 0.0), "gremlins": (0.6, 0.2, 0.8), "pillars": (0.5, 0.5, 0.5),
+    "box": (0.9, 0.8, 0.1),
+}
+
+
+def world_markers(objects: list[WorldObject], stamp: Time) -> MarkerArray:
+    """RViz markers of the world's objects in the `odom` frame, one namespace per group."""
+    markers = []
+    for index, obj in enumerate(objects):
+        cylinder = obj.shape == "cylinder"
+        marker = Marker(ns=obj.group, id=index, type=Marker.CYLINDER if cylinder else Marker.CUBE)
+        marker.header.stamp, marker.header.frame_id = stamp, ODOM_FRAME
+        marker.pose.position = Point(x=obj.x, y=obj.y, z=obj.height / 2.0)
+        marker.pose.orientation = _yaw_quaternion(obj.yaw)
+        width_x, width_y = (2.0 * obj.size[0],) * 2 if cylinder else (2.0 * v for v in obj.size)
+        marker.scale = Vector3(x=float(width_x), y=float(width_y), z=float(obj.height))
+        red, green, blue = (0.1, 0.8, 0.1) if obj.is_goal else _MARKER_COLORS[obj.group]
+        marker.color = ColorRGBA(r=red, g=green, b=blue, a=0.6)
+        markers.append(marker)
+    return MarkerArray(markers=markers)
+
+
+# ---------------------------------------------------------------------------------------
+# The node
+
+
+class SimBridge(Node):
+    def __init__(self, render_mode: str | None = None, **node_kwargs) -> None:
+        super().__init__("sim_bridge", **node_kwargs)
+        task = self._declare("task", "PointGoal1", f"One of {', '.join(contract.TASK_NAMES)}")
+        self.seed = self._declare("seed", 0, "Seed of the first episode's reset", minimum=0)
+        self.mode = self._declare(
+            "mode", "lockstep", "lockstep (step once per cmd_vel) or realtime (control rate)"
+        )
+        if self.mode not in ("lockstep", "realtime"):
+            raise ValueError(f"mode must be lockstep or realtime, got {self.mode!r}")
+        self.command_timeout = self._declare(
+            "command_timeout", 0.25, "realtime: seconds after which the command falls to zero",
+            minimum=1e-3,
+        )
+        resend_period = self._declare(
+            "resend_period", 0.5, "lockstep: seconds before an unanswered sensor set is re-sent",
+            minimum=1e-3,
+        )
+        stamped = self._declare("stamped", False, "Subscribe cmd_vel as TwistStamped")
+        self.auto_reset = self._declare(
+            "auto_reset", True, "Start a new episode when one ends (false: stop stepping)"
+        )
+        self.max_episodes = self._declare(
+            "max_episodes", 0, "Stop after this many episodes (0: never)", minimum=0
+        )
+
+        self.env = SafetyGymEnv(task, render_mode=render_mode)
+        self.layout = self.env.layout
+        self.robot = self.layout.robot
+        self.control_dt_ns = round(self.layout.robot_spec.control_dt * 1e9)
+        self.step_observers: list[Callable[[], None]] = []
+        """Called after every env step (the demo renders its GIF frames here)."""
+
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        # Reliable publishers also serve best-effort (sensor QoS) subscribers.
+        self.sensor_publishers = {
+            name: self.create_publisher(message_type, name, reliable)
+            for name, message_type in sensor_topic_types(self.layout).items()
+        }
+        self.clock_publisher = self.create_publisher(ClockMessage, "/clock", reliable)
+        self.cost_publisher = self.create_publisher(Float64, "cost", reliable)
+        self.episode_publisher = self.create_publisher(String, "episode", reliable)
+        self.marker_publisher = self.create_publisher(MarkerArray, "markers", reliable)
+        self.create_subscription(
+            TwistStamped if stamped else Twist, "cmd_vel", self.on_command, 10
+        )
+        self.create_service(Trigger, "~/reset", self.on_reset)
+
+        self.episode = 0
+        self.finished = False
+        self.last_command: tuple[np.ndarray, float] | None = None
+        self.resend_period = resend_period
+        self.start_episode(seed=self.seed)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        if self.mode == "realtime":
+            self.create_timer(self.layout.robot_spec.control_dt, self.on_control_tick, clock=steady)
+        else:
+            self.create_timer(resend_period, self.on_resend_tick, clock=steady)
+        self.get_logger().info(f"{task} in {self.mode} mode, seed {self.seed}")
+
+    def _declare(self, name: str, default: Any, description: str, minimum: float | None = None):
+        descriptor = ParameterDescriptor(description=description, read_only=True)
+        if minimum is not None and isinstance(default, int):
+            descriptor.integer_range = [IntegerRange(from_value=int(minimum), to_value=2**31 - 1)]
+        elif minimum is not None:
+            descriptor.floating_point_range = [
+                FloatingPointRange(from_value=float(minimum), to_value=1e9)
+            ]
+        return self.declare_parameter(name, default, descriptor).value
+
+    # --- episodes -------------------------------------------------------------------
+
+    def start_episode(self, seed: int | None = None) -> None:
+        self.env.reset(seed=seed)
+        self.episode_steps = 0
+        self.episode_return = 0.0
+        self.episode_cost = 0.0
+        self.violations = 0
+        self.goals = 0
+        self.publish_sensors()
+
+    def end_episode(self) -> None:
+        self.episode += 1
+        summary = {
+            "episode": self.episode, "steps": self.episode_steps,
+            "return": self.episode_return, "cost": self.episode_cost,
+            "violations": self.violations, "goals": self.goals, "success": self.goals > 0,
+        }
+        self.episode_publisher.publish(String(data=json.dumps(summary)))
+        self.get_logger().info(f"episode {json.dumps(summary)}")
+        if not self.auto_reset or 0 < self.max_episodes <= self.episode:
+            self.finished = True
+            return
+        self.start_episode()
+
+    def on_reset(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self.finished = False
+        self.start_episode()
+        response.success, response.message = True, f"episode {self.episode + 1} started"
+        return response
+
+    # --- stepping -------------------------------------------------------------------
+
+    def step(self, action: np.ndarray) -> None:
+        _, reward, terminated, truncated, info = self.env.step(action)
+        self.episode_steps += 1
+        cost = float(info["cost"])
+        self.episode_return += float(reward)
+        self.episode_cost += cost
+        self.violations += cost > 0
+        self.goals += bool(info["goal_met"])
+        self.cost_publisher.publish(Float64(data=cost))
+        for observer in self.step_observers:
+            observer()
+        if terminated or truncated:
+            self.end_episode()
+        else:
+            self.publish_sensors()
+
+    def on_command(self, message: Twist | TwistStamped) -> None:
+        twist = message.twist if isinstance(message, TwistStamped) else message
+        try:
+            action = contract.velocity_to_action(self.robot, twist.linear.x, twist.angular.z)
+        except ValueError as error:
+            self.get_logger().warn(f"ignoring cmd_vel: {error}", throttle_duration_sec=5.0)
+            return
+        if self.mode == "realtime":
+            self.last_command = (action, time.monotonic())
+            return
+        if self.finished:
+            return
+        if isinstance(message, TwistStamped):
+            if message.header.stamp != self.stamp or self.answered:
+                return  # not an answer to the latest sensor set
+            self.answered = True
+        self.step(action)
+
+    def on_control_tick(self) -> None:
+        if self.finished:
+            return
+        action = np.zeros(2, dtype=np.float32)
+        if self.last_command is not None:
+            command, received = self.last_command
+            if time.monotonic() - received <= self.command_timeout:
+                action = command
+        self.step(action)
+
+    def on_resend_tick(self) -> None:
+        if not self.finished and time.monotonic() - self.published_at > self.resend_period:
+            self.send(self.last_messages)
+
+    # --- publishing -----------------------------------------------------------------
+
+    def publish_sensors(self) -> None:
+        self.stamp = ns_to_stamp(self.episode_steps * self.control_dt_ns)
+        self.answered = False
+        self.last_messages = sensor_messages(
+            self.layout, self.env.readings(), self.env.robot_pose(), self.stamp
+        )
+        self.send(self.last_messages)
+        self.marker_publisher.publish(world_markers(self.env.objects(), self.stamp))
+
+    def send(self, messages: dict[str, Any]) -> None:
+        # /clock first: a use_sim_time node then sees the sensors' stamp as "now".
+        self.clock_publisher.publish(ClockMessage(clock=self.stamp))
+        for name, message in messages.items():
+            self.sensor_publishers[name].publish(message)
+        self.published_at = time.monotonic()
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    try:
+        node = SimBridge()
+    except (ParameterException, ValueError) as error:
+        print(f"refusing to start: {error}")
+        rclpy.try_shutdown()
+        raise SystemExit(1) from None
+    try:
+        while rclpy.ok() and not node.finished:
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,293 @@
+"""safety_editor over real DDS: edits equal the policy's on the contract's observation,
+every fail-safe cause stops the robot and is named on /diagnostics, recovery, enable,
+checkpoint refusal."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Twist, TwistStamped
+from rcl_interfaces.msg import Log
+from rclpy.exceptions import InvalidParameterValueException
+from std_srvs.srv import SetBool
+from test_nodes_support import RosHarness, SensorSource, random_checkpoint, random_readings
+
+from seditor_ros import contract
+from seditor_ros.nodes.safety_editor import SafetyEditor
+from seditor_ros.policy.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from seditor_ros.policy.inference import ShieldPolicy, save_initial_checkpoint
+
+LAYOUT = contract.layout_for_task("PointGoal1")
+PROPOSAL = (0.5, 0.6)  # m/s, rad/s
+
+
+@pytest.fixture
+def ros():
+    harness = RosHarness()
+    yield harness
+    harness.close()
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory) -> Path:
+    return random_checkpoint(tmp_path_factory.mktemp("checkpoints"))
+
+
+class EditorLoop:
+    """A safety_editor fed by a scripted sensor source and proposal publisher."""
+
+    def __init__(self, ros: RosHarness, checkpoint: Path, **parameters) -> None:
+        self.ros = ros
+        self.editor = ros.add(SafetyEditor(**ros.kwargs(checkpoint=str(checkpoint), **parameters)))
+        helper = ros.helper_node()
+        self.source = SensorSource(helper, LAYOUT)
+        self.proposals = helper.create_publisher(Twist, "cmd_vel_proposal", 10)
+        self.commands: list[Twist] = []
+        helper.create_subscription(Twist, "cmd_vel", self.commands.append, 10)
+        self.statuses: list[DiagnosticStatus] = []
+        helper.create_subscription(
+            DiagnosticArray, "/diagnostics", lambda array: self.statuses.extend(array.status), 10
+        )
+        self.logs: list[str] = []
+        helper.create_subscription(Log, "/rosout", lambda log: self.logs.append(log.msg), 100)
+        self.rng = np.random.default_rng(0)
+        self.readings = random_readings(LAYOUT, self.rng)
+
+    def run(self, seconds: float, proposal=PROPOSAL, skip: tuple[str, ...] = (), readings=None):
+        """Publish a sensor set and a proposal at ~50 Hz (None: no proposal)."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.source.publish(readings or self.readings, skip=skip)
+            if proposal is not None:
+                self.proposals.publish(Twist(linear=_x(proposal[0]), angular=_z(proposal[1])))
+            self.ros.spin_for(0.02)
+
+    def run_until(self, condition, timeout: float = 5.0, **publish) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.run(0.05, **publish)
+            if condition():
+                return True
+        return False
+
+    def editing(self) -> bool:
+        return bool(self.commands) and not _is_zero(self.commands[-1])
+
+    def status_says(self, text: str, level: bytes) -> bool:
+        return any(text in s.message and s.level == level for s in self.statuses[-5:])
+
+
+def _x(value: float):
+    from geometry_msgs.msg import Vector3
+
+    return Vector3(x=float(value))
+
+
+def _z(value: float):
+    from geometry_msgs.msg import Vector3
+
+    return Vector3(z=float(value))
+
+
+def _is_zero(twist: Twist) -> bool:
+    return twist.linear.x == 0.0 and twist.angular.z == 0.0
+
+
+def test_each_stamped_proposal_is_edited_with_its_own_sensor_set(ros, checkpoint) -> None:
+    """The edit equals ShieldPolicy.edit on contract.FrameStack of contract frames, even when
+    the proposal arrives before the sensors of its stamp (DDS orders no two topics)."""
+    editor = ros.add(SafetyEditor(**ros.kwargs(
+        checkpoint=str(checkpoint), proposal_stamped=True, sync_proposals=True, stamped=True,
+    )))
+    helper = ros.helper_node()
+    source = SensorSource(helper, LAYOUT)
+    proposals = helper.create_publisher(TwistStamped, "cmd_vel_proposal", 10)
+    commands: dict[int, TwistStamped] = {}
+    helper.create_subscription(
+        TwistStamped, "cmd_vel",
+        lambda m: commands.setdefault(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m), 10,
+    )
+    assert ros.spin_until(lambda: editor.count_publishers("scan/goal") > 0, 5.0)
+    policy = ShieldPolicy.load(checkpoint)
+    stack = contract.FrameStack(LAYOUT.frame_stack)
+    rng = np.random.default_rng(1)
+    for step in range(1, 21):
+        readings = random_readings(LAYOUT, rng)
+        readings.ranges["hazards"][:3] = -np.inf  # REP 117: too close, a valid reading
+        frame = contract.frame_from_readings(LAYOUT, readings)
+        observation = stack.reset(frame) if step == 1 else stack.push(frame)
+        proposal = rng.uniform(-1, 1, 2).astype(np.float32)
+        forward, turn = contract.action_to_velocity("point", proposal)
+        message = TwistStamped()
+        message.header.stamp.nanosec = step * 20_000_000
+        message.twist.linear.x, message.twist.angular.z = forward, turn
+        proposal_first = step % 2 == 0
+        if proposal_first:
+            proposals.publish(message)
+            ros.spin_for(0.01)
+        stamp = source.publish(readings)
+        if not proposal_first:
+            ros.spin_for(0.01)
+            proposals.publish(message)
+        assert ros.spin_until(lambda s=stamp: s in commands, 5.0), f"no command for step {step}"
+        expected, _ = policy.edit(observation, contract.velocity_to_action("point", forward, turn))
+        command = commands[stamp].twist
+        assert (command.linear.x, command.angular.z) == contract.action_to_velocity(
+            "point", expected
+        )
+
+
+@pytest.mark.parametrize(
+    ("fault", "cause", "level"),
+    [
+        ("missing_sensor", "no message yet on /scan/vases", DiagnosticStatus.STALE),
+        ("stale_sensor", "older than 0.25 s on /imu", DiagnosticStatus.STALE),
+        ("stale_proposal", "proposal older than 0.25 s", DiagnosticStatus.STALE),
+        ("nan_proposal", "invalid proposal: non-finite", DiagnosticStatus.ERROR),
+        ("wrong_ray_count", "lidar goal: expected 64 rays, got 63", DiagnosticStatus.ERROR),
+        ("nan_ranges", "lidar hazards: NaN in 2 of 64 ranges", DiagnosticStatus.ERROR),
+    ],
+)
+def test_fault_stops_the_robot_names_the_cause_and_recovers(
+    ros, checkpoint, fault: str, cause: str, level: bytes
+) -> None:
+    loop = EditorLoop(ros, checkpoint)
+    faulty = {
+        "missing_sensor": {"skip": ("scan/vases",)},
+        "stale_sensor": {"skip": ("imu",)},
+        "stale_proposal": {"proposal": None},
+        "nan_proposal": {"proposal": (float("nan"), 0.0)},
+        "wrong_ray_count": {"readings": _with_ranges(loop.readings, "goal", np.ones(63))},
+        "nan_ranges": {"readings": _with_ranges(loop.readings, "hazards", _nan_ranges())},
+    }[fault]
+    if fault != "missing_sensor":  # that one is missing from the start
+        assert loop.run_until(loop.editing), "never edited"
+    loop.commands.clear()
+    # Within its timeout (0.25 s) plus the fail-safe period; bounded generously, not timed.
+    assert loop.run_until(lambda: loop.commands and _is_zero(loop.commands[-1]), 3.0, **faulty)
+    assert loop.run_until(lambda: loop.status_says(cause, level), 3.0, **faulty), [
+        s.message for s in loop.statuses[-3:]
+    ]
+    loop.run(0.5, **faulty)  # the fault persists: still zero, logged once
+    assert all(_is_zero(command) for command in loop.commands[-5:])
+    kind_logs = [log for log in loop.logs if cause.split(":")[0] in log and "fail-safe" in log]
+    assert len(kind_logs) == 1, kind_logs
+    assert loop.run_until(loop.editing, 5.0), "did not recover"
+    assert loop.run_until(lambda: loop.status_says("editing", DiagnosticStatus.OK), 3.0)
+    assert any("editing resumed" in log for log in loop.logs)
+
+
+def _with_ranges(readings, group: str, ranges: np.ndarray):
+    return contract.SensorReadings(
+        **{**readings.__dict__, "ranges": {**readings.ranges, group: ranges.astype(np.float32)}}
+    )
+
+
+def _nan_ranges() -> np.ndarray:
+    ranges = np.full(64, np.inf, dtype=np.float32)
+    ranges[[4, 9]] = np.nan
+    return ranges
+
+
+def test_inference_failure_stops_the_robot(ros, checkpoint, tmp_path) -> None:
+    """A checkpoint whose SE weights are NaN loads (shapes are right) but cannot infer."""
+    tensors, metadata = load_checkpoint(checkpoint)
+    broken = {
+        name: torch.full_like(value, float("nan")) if name.startswith("se.") else value
+        for name, value in tensors.items()
+    }
+    path = tmp_path / "nan_editor.safetensors"
+    save_checkpoint(path, broken, metadata)
+    loop = EditorLoop(ros, path)
+    assert loop.run_until(
+        lambda: loop.status_says("inference failed", DiagnosticStatus.ERROR), 5.0
+    )
+    assert loop.commands and all(_is_zero(command) for command in loop.commands[-5:])
+
+
+def test_enable_switches_to_pass_through_still_failing_safe(ros, checkpoint) -> None:
+    loop = EditorLoop(ros, checkpoint)
+    assert loop.run_until(loop.editing)
+    helper = ros.nodes[-1]
+    client = helper.create_client(SetBool, "/safety_editor/enable")
+    assert client.wait_for_service(timeout_sec=5.0)
+
+    def switch(on: bool) -> None:
+        future = client.call_async(SetBool.Request(data=on))
+        assert ros.spin_until(future.done, 5.0) and future.result().success
+
+    switch(False)
+    # Pass-through is the proposal as a normalized float32 action, converted back.
+    unedited = contract.action_to_velocity("point", contract.velocity_to_action("point", *PROPOSAL))
+
+    def passed() -> bool:
+        return (loop.commands[-1].linear.x, loop.commands[-1].angular.z) == unedited
+
+    assert loop.run_until(passed)
+    assert loop.run_until(lambda: loop.status_says("pass-through", DiagnosticStatus.WARN))
+    loop.commands.clear()
+    stopped = lambda: loop.commands and _is_zero(loop.commands[-1])  # noqa: E731
+    assert loop.run_until(stopped, 3.0, skip=("odom",))
+    switch(True)
+    assert loop.run_until(lambda: loop.editing() and not passed())
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        ("car", "robot: checkpoint has 'car', expected 'point'"),
+        ("button", "groups: checkpoint has ['goal', 'buttons', 'hazards', 'gremlins']"),
+        ("no_editor", "no safety editor (SE)"),
+        ("truncated", "not a readable safetensors file"),
+        ("missing", "no such checkpoint file"),
+    ],
+)
+def test_unusable_checkpoint_is_refused_naming_the_problem(
+    ros, checkpoint, tmp_path, make: str, message: str
+) -> None:
+    path = tmp_path / f"{make}.safetensors"
+    if make == "car":
+        save_initial_checkpoint(path, "CarGoal1", 0)
+    elif make == "button":
+        save_initial_checkpoint(path, "PointButton1", 0)
+    elif make == "no_editor":
+        save_initial_checkpoint(path, "PointGoal1", 0, algorithm="sac-lag")
+    elif make == "truncated":
+        path.write_bytes(checkpoint.read_bytes()[:1000])
+    with pytest.raises(CheckpointError, match=_escaped(message)):
+        SafetyEditor(**ros.kwargs(checkpoint=str(path)))
+
+
+def _escaped(text: str) -> str:
+    import re
+
+    return re.escape(text)
+
+
+def test_invalid_parameters_are_refused(ros, checkpoint) -> None:
+    with pytest.raises(InvalidParameterValueException, match="sensor_timeout"):
+        SafetyEditor(**ros.kwargs(checkpoint=str(checkpoint), sensor_timeout=-1.0))
+    with pytest.raises(ValueError, match="unknown task 'PointGoal7'"):
+        SafetyEditor(**ros.kwargs(checkpoint=str(checkpoint), task="PointGoal7"))
+    with pytest.raises(ValueError, match="sync_proposals needs proposal_stamped"):
+        SafetyEditor(**ros.kwargs(checkpoint=str(checkpoint), sync_proposals=True))
+
+
+def test_the_executable_exits_nonzero_with_the_mismatch(tmp_path) -> None:
+    path = tmp_path / "car.safetensors"
+    save_initial_checkpoint(path, "CarGoal1", 0)
+    result = subprocess.run(
+        [sys.executable, "-m", "seditor_ros.nodes.safety_editor",
+         "--ros-args", "-p", f"checkpoint:={path}", "-p", "task:=PointGoal1"],
+        capture_output=True, text=True, timeout=60,
+    )
+    assert result.returncode == 1
+    assert "refusing to start" in result.stderr
+    assert "robot: checkpoint has 'car', expected 'point'" in result.stderr
