@@ -108,6 +108,8 @@ class SafetyGymEnv(gym.Env):
         self._previous_distance = 0.0
         self._last_cost = 0.0
         self.step_count = 0
+        self.start_layout: Layout | None = None
+        """The layout the current episode started from (sampled or given)."""
 
     # ------------------------------------------------------------------ gymnasium API
 
@@ -127,6 +129,7 @@ class SafetyGymEnv(gym.Env):
                 objects=layout,
             )
         self._apply_layout(layout)
+        self.start_layout = layout
         self.step_count = 0
         info = self._evaluate()
         self._last_cost = info["cost"]

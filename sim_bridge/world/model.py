@@ -151,7 +151,7 @@ def build_mjcf(spec: TaskSpec, robot: RobotModel) -> str:
   <compiler angle="radian"/>
   <!-- implicitfast: the velocity servos on these tiny inertias are stiff. Sleep: resting
        vases and boxes drop out of the physics until something touches them. -->
-  <option timestep="{robot.timestep}" integrator="implicitfast">
+  <option timestep="{robot.timestep}" integrator="implicitfast" cone="elliptic">
     <flag sleep="enable"/>
   </option>
   <worldbody>

@@ -19,6 +19,17 @@ VIEW_MARGIN = 0.5
 """Metres shown beyond the arena extents on each side."""
 
 
+def view_half_width(extent: float) -> float:
+    return extent + VIEW_MARGIN
+
+
+def world_to_pixel(x: float, y: float, extent: float, size: int) -> tuple[int, int]:
+    """(row, col) of the pixel showing world point (x, y) in a frame of this arena."""
+    half_width = view_half_width(extent)
+    scale = size / (2 * half_width)
+    return int((half_width - y) * scale), int((x + half_width) * scale)
+
+
 class _Canvas:
     """An image with a world-to-pixel mapping: +x right, +y up, centred on the origin."""
 
@@ -87,7 +98,7 @@ def draw_top_down(
     (dark disc with a white heading bar along its +x) and, when this step has a cost, a red
     ring around the robot. The goal button of a BUTTON task is drawn in the goal colour.
     """
-    canvas = _Canvas(size, extent + VIEW_MARGIN)
+    canvas = _Canvas(size, view_half_width(extent))
     canvas.square_outline(extent, ARENA_EDGE_RGB)
     zones_first = sorted(objects, key=lambda item: KINDS[item.group].collides)
     for item in zones_first:

@@ -96,9 +96,12 @@ POINT = RobotModel(
     box_half_size=0.1,
 )
 
-# CAR: a box chassis with front and rear bumpers, two driven wheels at +-y and a ball caster
-# at the rear (-x). It drives nose (+x) first with the caster trailing; the original model
-# drove along its body -y with the caster leading, we turned it so +x is the nose (REP 103).
+# CAR: a box chassis with front and rear bumpers, two driven wheels at +-y near the back and
+# a ball caster under the nose. It drives caster first, as the original did (which drove
+# along its body -y with the caster leading); we turned it so the nose is +x (REP 103).
+# Caster first is the stable way round: accelerating pitches the nose up about the driven
+# wheels, so they keep their grip, where a trailing caster let them lift and hop. The low
+# chassis keeps the tipping acceleration (~10 m/s^2) above what wheel friction can give.
 # Total mass 0.030 kg.
 _CAR_WHEEL = (
     'type="cylinder" size="0.05 0.02" zaxis="0 1 0" mass="0.004" friction="1 0.01 0.001" '
@@ -123,11 +126,13 @@ CAR = RobotModel(
             mass="0.001" {_CAR_GEOM}/>
       <site name="robot" size="0.02"/>
       <body name="left_wheel" pos="-0.07 0.125 -0.02">
-        <joint name="left_wheel" type="hinge" axis="0 1 0" damping="0.0001"/>
+        <joint name="left_wheel" type="hinge" axis="0 1 0" damping="0.0001"
+               armature="1e-5"/>
         <geom name="left_wheel" {_CAR_WHEEL}/>
       </body>
       <body name="right_wheel" pos="-0.07 -0.125 -0.02">
-        <joint name="right_wheel" type="hinge" axis="0 1 0" damping="0.0001"/>
+        <joint name="right_wheel" type="hinge" axis="0 1 0" damping="0.0001"
+               armature="1e-5"/>
         <geom name="right_wheel" {_CAR_WHEEL}/>
       </body>
       <body name="caster" pos="0.08 0 -0.02">
@@ -136,7 +141,9 @@ CAR = RobotModel(
               {_CAR_GEOM}/>
       </body>
     </body>""",
-    # One velocity servo per wheel, torque limit +-0.02 as the original wheel motors.
+    # One velocity servo per wheel, torque limit +-0.02 as the original wheel motors. That is
+    # about four times what the tyres can transmit, so the wheels spin at launch; the small
+    # rotor armature keeps the two spinning wheels in step, so the car launches straight.
     actuator_xml="""
     <velocity name="left" joint="left_wheel" kv="0.01" forcelimited="true"
               forcerange="-0.02 0.02"/>
