@@ -149,8 +149,9 @@ def build_mjcf(spec: TaskSpec, robot: RobotModel) -> str:
     return f"""
 <mujoco model="seditor_{spec.task.name}">
   <compiler angle="radian"/>
-  <!-- implicitfast: the velocity servos on these tiny inertias are stiff. Sleep: resting
-       vases and boxes drop out of the physics until something touches them. -->
+  <!-- implicitfast: the velocity servos on these tiny inertias are stiff. Elliptic cones:
+       isotropic friction (pyramids made the car veer by heading). Sleep: resting vases and
+       boxes drop out of the physics until something touches them. -->
   <option timestep="{robot.timestep}" integrator="implicitfast" cone="elliptic">
     <flag sleep="enable"/>
   </option>

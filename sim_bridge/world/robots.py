@@ -103,8 +103,12 @@ POINT = RobotModel(
 # wheels, so they keep their grip, where a trailing caster let them lift and hop. The low
 # chassis keeps the tipping acceleration (~10 m/s^2) above what wheel friction can give.
 # Total mass 0.030 kg.
+# The wheels touch the floor as spheres of the wheel radius (ours; the original wheels are
+# cylinders): rolling on its hinge, a sphere has the same contact point under the axle, but it
+# gives one smooth contact instead of a rim pair, halves the physics cost and, with elliptic
+# friction cones, lets the car launch straight whatever its heading.
 _CAR_WHEEL = (
-    'type="cylinder" size="0.05 0.02" zaxis="0 1 0" mass="0.004" friction="1 0.01 0.001" '
+    'type="sphere" size="0.05" mass="0.004" friction="1 0.01 0.001" '
     f'group="{ROBOT_GEOM_GROUP}" rgba="0.1 0.1 0.1 1" '
     f'contype="{CONTACT_OBJECTS | CONTACT_FLOOR}" conaffinity="{CONTACT_OBJECTS | CONTACT_FLOOR}"'
 )

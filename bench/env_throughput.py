@@ -1,0 +1,97 @@
+"""World throughput: env steps per second with random actions, resets included.
+
+Prints, per task: single-process steps/s, 32 envs in a gymnasium SyncVectorEnv (env-steps/s),
+and a sanity table of the random policy's cost rate (violations per step) and success rate
+(successful episodes / finished episodes). Figures are measured, never asserted.
+
+    .venv/bin/python bench/env_throughput.py                      # all tasks, ~2-3 min
+    .venv/bin/python bench/env_throughput.py --steps 5000 --vector-steps 0 --tasks PointGoal1
+    .venv/bin/python bench/env_throughput.py --async-tasks PointGoal1   # also AsyncVectorEnv
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+import sim_bridge.world as world
+from seditor_ros import contract
+
+
+@dataclass
+class SingleResult:
+    steps_per_second: float
+    cost_rate: float
+    episodes: int
+    successes: int
+
+
+def run_single(task: str, steps: int, seed: int) -> SingleResult:
+    env = world.SafetyGymEnv(task)
+    actions = np.random.default_rng(seed).uniform(-1, 1, size=(steps, 2)).astype(np.float32)
+    env.reset(seed=seed)
+    costs = 0.0
+    episodes = successes = 0
+    start = time.perf_counter()
+    for action in actions:
+        _, _, terminated, truncated, info = env.step(action)
+        costs += info["cost"]
+        if terminated or truncated:
+            episodes += 1
+            successes += int(info["goal_met"])
+            env.reset()
+    elapsed = time.perf_counter() - start
+    return SingleResult(steps / elapsed, costs / steps, episodes, successes)
+
+
+def run_vector(task: str, env_steps: int, num_envs: int, seed: int, asynchronous: bool) -> float:
+    """Env-steps per second of `num_envs` envs stepped together (autoreset included)."""
+    factories = [lambda: world.SafetyGymEnv(task) for _ in range(num_envs)]
+    vector_class = gym.vector.AsyncVectorEnv if asynchronous else gym.vector.SyncVectorEnv
+    envs = vector_class(factories)
+    vector_steps = max(1, env_steps // num_envs)
+    actions = np.random.default_rng(seed).uniform(-1, 1, size=(vector_steps, num_envs, 2))
+    actions = actions.astype(np.float32)
+    envs.reset(seed=seed)
+    start = time.perf_counter()
+    for action in actions:
+        envs.step(action)
+    elapsed = time.perf_counter() - start
+    envs.close()
+    return vector_steps * num_envs / elapsed
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--tasks", nargs="+", default=list(contract.TASK_NAMES))
+    parser.add_argument("--steps", type=int, default=15000, help="single-process steps per task")
+    parser.add_argument("--vector-steps", type=int, default=8000,
+                        help="env-steps per task in the vector env (0 skips it)")
+    parser.add_argument("--num-envs", type=int, default=32)
+    parser.add_argument("--async-tasks", nargs="*", default=[],
+                        help="tasks to also time in an AsyncVectorEnv (one process per env)")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+
+    print(f"{'task':<14}{'single steps/s':>16}{'sync x' + str(args.num_envs):>14}"
+          f"{'cost rate':>12}{'episodes':>10}{'success':>9}")
+    for task in args.tasks:
+        single = run_single(task, args.steps, args.seed)
+        vector = (
+            f"{run_vector(task, args.vector_steps, args.num_envs, args.seed, False):>14,.0f}"
+            if args.vector_steps > 0 else f"{'-':>14}"
+        )
+        success = f"{single.successes / single.episodes:.2f}" if single.episodes else "-"
+        print(f"{task:<14}{single.steps_per_second:>16,.0f}{vector}{single.cost_rate:>12.3f}"
+              f"{single.episodes:>10}{success:>9}", flush=True)
+    for task in args.async_tasks:
+        rate = run_vector(task, args.vector_steps or 8000, args.num_envs, args.seed, True)
+        print(f"{task:<14} async x{args.num_envs}: {rate:,.0f} env-steps/s", flush=True)
+
+
+if __name__ == "__main__":
+    main()
