@@ -1,0 +1,115 @@
+"""End to end over real DDS in lockstep: the observation the safety editor assembles from
+the bridge's messages is the env's stacked observation, and sim_bridge -> utility_maker ->
+safety_editor gives the same actions and costs as the same checkpoint run in the env."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import Twist, TwistStamped
+from std_msgs.msg import Float64
+from test_nodes_support import RosHarness, random_checkpoint
+
+from seditor_ros import contract
+from seditor_ros.nodes import conversions
+from seditor_ros.nodes.safety_editor import SafetyEditor
+from seditor_ros.nodes.utility_maker import UtilityMaker
+from seditor_ros.policy.inference import ShieldPolicy
+from sim_bridge.bridge_node import SimBridge
+from sim_bridge.world import EPISODE_STEPS, SafetyGymEnv
+
+TASK = "PointGoal1"
+SEED = 3
+
+
+@pytest.fixture
+def ros():
+    harness = RosHarness()
+    yield harness
+    harness.close()
+
+
+def over_ros(robot: str, action: np.ndarray) -> np.ndarray:
+    """The action after a trip through a Twist, as the receiving node sees it."""
+    return conversions.action_from_twist(robot, conversions.twist_from_action(robot, action))
+
+
+def test_editor_observation_equals_the_env_stack_over_200_steps(ros, tmp_path) -> None:
+    checkpoint = random_checkpoint(tmp_path)
+    bridge = ros.add(SimBridge(**ros.kwargs(task=TASK, seed=SEED)))
+    # The editor only observes here: its (fail-safe) output must not step the bridge.
+    editor = ros.add(SafetyEditor(
+        **ros.kwargs(checkpoint=str(checkpoint)), cli_args=["--ros-args", "-r", "cmd_vel:=unused"]
+    ))
+    command = ros.helper_node().create_publisher(Twist, "cmd_vel", 10)
+    env = SafetyGymEnv(TASK)
+    stack = contract.FrameStack()
+    expected = stack.reset(env.reset(seed=SEED)[0])
+    rng = np.random.default_rng(SEED)
+    worst, restarts = 0.0, 0
+    for step in range(200):
+        stamp_ns = env.step_count * 20_000_000  # sim time since the episode's reset
+        assert ros.spin_until(
+            lambda s=stamp_ns: editor.latest_set is not None and editor.latest_set.stamp_ns == s,
+            10.0,
+        ), f"editor never assembled the set of step {step}"
+        worst = max(worst, float(np.abs(editor.latest_set.observation - expected).max()))
+        restarts += editor.latest_set.new_episode
+        if step == 120:  # end an episode early in both worlds: the stack must restart
+            for world in (bridge.env, env):
+                goal = next(obj for obj in world.objects() if obj.is_goal)
+                world.place_robot(goal.x, goal.y, 0.0)
+        action = rng.uniform(-1, 1, 2).astype(np.float32)
+        command.publish(conversions.twist_from_action("point", action))
+        frame, _, terminated, truncated, _ = env.step(over_ros("point", action))
+        expected = stack.reset(env.reset()[0]) if terminated or truncated else stack.push(frame)
+    assert worst <= 1e-6
+    assert worst == 0.0  # bit for bit: the same contract code on the same float32/float64s
+    assert restarts == 2  # the first set and the one after the goal
+
+
+def test_closed_loop_over_dds_equals_the_policy_run_in_the_env(ros, tmp_path) -> None:
+    checkpoint = random_checkpoint(tmp_path, TASK, seed=1)
+    node_parameters = {"task": TASK, "checkpoint": str(checkpoint)}
+    ros.add(SimBridge(**ros.kwargs(task=TASK, seed=SEED, stamped=True, max_episodes=2)))
+    ros.add(UtilityMaker(**ros.kwargs(**node_parameters, stamped=True)))
+    ros.add(SafetyEditor(**ros.kwargs(
+        **node_parameters, stamped=True, proposal_stamped=True, sync_proposals=True
+    )))
+    helper = ros.helper_node()
+    commands: list[tuple[int, np.ndarray]] = []
+    costs: list[float] = []
+
+    def on_command(message: TwistStamped) -> None:
+        stamp_ns = conversions.stamp_to_ns(message.header.stamp)
+        if stamp_ns > 10**12:
+            return  # a fail-safe zero stamped with wall time: the bridge ignores it
+        if commands and commands[-1][0] == stamp_ns:
+            return  # a second answer to a re-sent set: the bridge steps once
+        commands.append((stamp_ns, conversions.action_from_twist("point", message.twist)))
+
+    helper.create_subscription(TwistStamped, "cmd_vel", on_command, 100)
+    helper.create_subscription(Float64, "cost", lambda m: costs.append(m.data), 100)
+    extra_steps = 30
+    total = EPISODE_STEPS + extra_steps
+    assert ros.spin_until(lambda: len(costs) >= total, 240.0), f"only {len(costs)} steps"
+
+    # The same checkpoint, run directly in the gym env with the same seed.
+    policy = ShieldPolicy.load(checkpoint)
+    env = SafetyGymEnv(TASK)
+    stack = contract.FrameStack()
+    observation = stack.reset(env.reset(seed=SEED)[0])
+    expected_actions, expected_costs = [], []
+    for _ in range(total):
+        proposal = over_ros("point", policy.propose(observation))
+        action = over_ros("point", policy.edit(observation, proposal)[0])
+        frame, _, terminated, truncated, info = env.step(action)
+        expected_actions.append(action)
+        expected_costs.append(info["cost"])
+        observation = stack.reset(env.reset()[0]) if terminated or truncated else stack.push(frame)
+    actions = np.array([action for _, action in commands[:total]])
+    np.testing.assert_array_equal(actions, np.array(expected_actions))
+    assert costs[:total] == expected_costs
+    assert np.abs(actions).max() > 0.1  # the policies did drive
+    stamps = [stamp for stamp, _ in commands[:total]]
+    assert stamps[EPISODE_STEPS] == 0  # episode 2 restarted its stamps and frame stack
