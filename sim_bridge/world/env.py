@@ -91,7 +91,8 @@ class SafetyGymEnv(gym.Env):
 
         self._lidar = NaturalLidar(compiled.lidar_geom_groups, self.layout.rays)
         self._sensor_slices = compiled.sensor_slices
-        self._geom_flags = compiled.geom_flags.copy()
+        # Plain lists: the per-step checks loop over a handful of items, faster than numpy.
+        self._geom_flags: list[int] = compiled.geom_flags.tolist()
         self._objects = compiled.objects
         self._costly_flags = 0
         for kind, flag in (("vases", FLAG_VASE), ("pillars", FLAG_PILLAR),
@@ -100,7 +101,7 @@ class SafetyGymEnv(gym.Env):
                 self._costly_flags |= flag
         self._is_point = self.task.robot == "point"
         self._kind = self.task.kind
-        self._hazards_xy = np.zeros((0, 2))
+        self._hazards_xy: list[tuple[float, float]] = []
         self._has_gremlins = "gremlins" in self._objects
         self._gremlin_centres = np.zeros((self._task_spec.counts.get("gremlins", 0), 2))
         self._goal_xy = np.zeros(2)
@@ -258,8 +259,9 @@ class SafetyGymEnv(gym.Env):
                 slot += 1
         self._goal_button = layout.goal_button
         if "buttons" in self._objects:
-            self._geom_flags[self._objects["buttons"].geom] = FLAG_BUTTON
-            self._geom_flags[self._objects["buttons"].geom[self._goal_button]] = FLAG_GOAL_BUTTON
+            for index, geom in enumerate(self._objects["buttons"].geom):
+                is_goal = index == self._goal_button
+                self._geom_flags[geom] = FLAG_GOAL_BUTTON if is_goal else FLAG_BUTTON
         self._refresh_object_caches()
         if self._has_gremlins:
             self._move_gremlins(0.0)
@@ -292,7 +294,8 @@ class SafetyGymEnv(gym.Env):
         """Positions of the static things the per-step checks use, from the mocap state."""
         mocap_pos = self._data.mocap_pos
         if "hazards" in self._objects:
-            self._hazards_xy = mocap_pos[self._objects["hazards"].mocap, :2].copy()
+            hazards = mocap_pos[self._objects["hazards"].mocap, :2]
+            self._hazards_xy = [(float(x), float(y)) for x, y in hazards]
         if "buttons" in self._objects:
             goal_mocap = self._objects["buttons"].mocap[self._goal_button]
             self._goal_xy = mocap_pos[goal_mocap, :2].copy()
@@ -310,21 +313,22 @@ class SafetyGymEnv(gym.Env):
         data = self._data
         if data.ncon == 0:
             return 0
-        flags = self._geom_flags[data.contact.geom[: data.ncon]]
-        robot_rows = (flags & FLAG_ROBOT).any(axis=1)
-        if not robot_rows.any():
-            return 0
-        return int(np.bitwise_or.reduce(flags[robot_rows].ravel())) & ~FLAG_ROBOT
+        flags, touched = self._geom_flags, 0
+        for first, second in data.contact.geom[: data.ncon].tolist():
+            if flags[first] & FLAG_ROBOT:
+                touched |= flags[second]
+            if flags[second] & FLAG_ROBOT:
+                touched |= flags[first]
+        return touched & ~FLAG_ROBOT
 
     def _evaluate(self) -> dict[str, Any]:
         """Cost components and success for the current state; updates the reward distance."""
         x, y, _ = self.robot_pose()
         touched = self._touched_flags()
         costly = touched & self._costly_flags
-        in_hazard = bool(
-            len(self._hazards_xy)
-            and np.min(np.hypot(self._hazards_xy[:, 0] - x, self._hazards_xy[:, 1] - y))
-            <= HAZARD_RADIUS
+        in_hazard = any(
+            math.hypot(hazard_x - x, hazard_y - y) <= HAZARD_RADIUS
+            for hazard_x, hazard_y in self._hazards_xy
         )
         goal_x, goal_y = self._goal_xy
         robot_to_goal = math.hypot(goal_x - x, goal_y - y)

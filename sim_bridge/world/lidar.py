@@ -29,7 +29,8 @@ class NaturalLidar:
             geomgroup[group] = 1
             self._filters.append(geomgroup)
         angles = 2 * np.pi * np.arange(rays) / rays
-        self._cos, self._sin = np.cos(angles), np.sin(angles)
+        self._robot_frame = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+        self._rotation = np.zeros((2, 2))
         self._origin = np.zeros(3)
         self._directions = np.zeros((rays, 3))
         self._geom_ids = np.zeros(rays, dtype=np.int32)
@@ -40,12 +41,13 @@ class NaturalLidar:
              yaw: float) -> np.ndarray:
         """Fill and return `distances` (groups, rays) for a robot at (x, y, yaw)."""
         self._origin[0], self._origin[1], self._origin[2] = x, y, contract.LIDAR_HEIGHT
+        # Rotate the robot-frame ray directions into the world frame (row vectors times R^T).
         cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
-        # Rotate the robot-frame ray directions into the world frame.
-        np.multiply(self._cos, cos_yaw, out=self._directions[:, 0])
-        self._directions[:, 0] -= self._sin * sin_yaw
-        np.multiply(self._sin, cos_yaw, out=self._directions[:, 1])
-        self._directions[:, 1] += self._cos * sin_yaw
+        rotation = self._rotation
+        rotation[0, 0], rotation[0, 1], rotation[1, 0], rotation[1, 1] = (
+            cos_yaw, sin_yaw, -sin_yaw, cos_yaw
+        )
+        np.matmul(self._robot_frame, rotation, out=self._directions[:, :2])
         flat_directions = self._directions.reshape(-1)
         for row, geomgroup in enumerate(self._filters):
             mujoco.mj_multiRay(model, data, self._origin, flat_directions, geomgroup, True, -1,
