@@ -63,13 +63,10 @@ def checkpoint_path(parameter_value: str, task: str) -> Path:
         return Path(parameter_value).expanduser()
     name = f"{contract.parse_task(task).name}.safetensors"
     try:
-        from ament_index_python.packages import (
-            PackageNotFoundError,
-            get_package_share_directory,
-        )
+        from ament_index_python.packages import get_package_share_directory
 
         return Path(get_package_share_directory(PACKAGE)) / "models" / name
-    except (ImportError, PackageNotFoundError):
+    except (ImportError, LookupError, OSError):  # not found, or no AMENT_PREFIX_PATH
         # Not installed by colcon: the source tree's models/ (pip -e or a checkout).
         return Path(__file__).resolve().parents[2] / "models" / name
 
