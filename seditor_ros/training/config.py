@@ -94,12 +94,18 @@ PAPER_ON_POLICY = {
 CPU_DEVIATIONS: dict[str, tuple[Any, str]] = {
     "batch_size": (
         128,
-        "1024 x 8-step sequences cost about 1 s per update on 2 CPU cores; 128 keeps "
-        "1 M SEditor steps within ~30 min (8x fewer samples per update)",
+        "1024 sequences x 8 steps cost ~1 s per update on one CPU core; 128 keeps 1 M "
+        "SEditor steps near 20 min (8x fewer samples per update than the paper)",
+    ),
+    "bfloat16": (
+        True,
+        "hidden-layer matmuls in bfloat16 (AMX) make updates ~1.7x faster; output layers, "
+        "Beta heads, losses and weights stay float32 (the paper trains in float32 on a GPU)",
     ),
     "replay_capacity": (
         500_000,
-        "1.6 M single frames of PointGoal1 are 1.3 GB; 0.5 M still spans 500 episodes",
+        "1.6 M single frames of PointGoal1 are 1.3 GB of RAM; 0.5 M (0.4 GB) still holds "
+        "the last ~500 episodes",
     ),
 }
 """cpu preset: field -> (value, why it differs from table 6). Applies to off-policy algorithms."""

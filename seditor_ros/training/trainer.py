@@ -105,6 +105,8 @@ class Trainer:
         self.running_returns = np.zeros(config.num_envs)
         """Undiscounted return of each env's current training episode."""
         self.last_evaluation: dict[str, Any] = {}
+        self.observations: np.ndarray | None = None
+        """Stacked observations the training envs act on next."""
         self.replay: SequenceReplayBuffer | None = None
         if not self.algorithm.on_policy:
             self.replay = SequenceReplayBuffer(
@@ -201,13 +203,9 @@ class Trainer:
 
     def train(self, total_env_steps: int, progress: bool = True) -> None:
         config = self.config
-        algorithm = self.algorithm
         self.run_dir.mkdir(parents=True, exist_ok=True)
         writer = SummaryWriter(self.run_dir / "tensorboard", purge_step=self.counters.env_steps)
-        pool = EnvPool(self.task, config.num_envs)
-        # A resumed run continues with fresh episodes from seeds of its own.
-        observations = pool.reset(seed=self.seed * 1000 + 100 * self.counters.resumes)
-        unroll = config.unroll_length
+        pool = self.make_pool()
         bar = tqdm(total=total_env_steps, initial=self.counters.env_steps, disable=not progress,
                    unit="step", dynamic_ncols=True)
         started = time.perf_counter() - self.counters.wall_time_s
@@ -215,44 +213,9 @@ class Trainer:
         update_metrics: dict[str, float] = {}
 
         while self.counters.env_steps < total_env_steps:
-            # --- rollout: `unroll` steps of every env
-            random_phase = self.counters.env_steps < config.initial_random_steps
-            rollout_costs, on_policy_steps = [], []
-            for _ in range(unroll):
-                if random_phase:
-                    actions = self.rng.uniform(-1.0, 1.0, (pool.num_envs, 2)).astype(np.float32)
-                else:
-                    actions = algorithm.act(torch.from_numpy(observations)).numpy()
-                step = pool.step(actions)
-                rewards = np.stack([step.rewards, -step.costs], axis=-1)  # (r, r_c)
-                self.normalizer.update(torch.from_numpy(rewards))
-                if self.replay is not None:
-                    self.replay.add(step.frames, actions, rewards, step.terminated,
-                                    step.truncated, step.final_frames)
-                else:
-                    on_policy_steps.append((observations, actions, rewards, step))
-                rollout_costs.append(step.costs)
-                self._record_episodes(step)
-                observations = step.observations
-                self.counters.env_steps += pool.num_envs
-            bar.update(unroll * pool.num_envs)
-
-            # --- updates (λ on this rollout, then gradients)
-            if self.counters.env_steps >= self.counters.refill_until:
-                rollout_constraint_rewards = -torch.from_numpy(np.stack(rollout_costs)).reshape(-1)
-                with torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.bfloat16):
-                    if self.replay is not None:
-                        batch = self.replay.sample(config.batch_size, config.sequence_length,
-                                                   self.rng)
-                        batch.rewards = self.normalizer.normalize(batch.rewards)
-                        update_metrics = algorithm.update(batch, rollout_constraint_rewards)
-                    else:
-                        update_metrics = algorithm.update(
-                            self._rollout(on_policy_steps), rollout_constraint_rewards
-                        )
-                self.counters.updates += 1
-
-            # --- bookkeeping at interval boundaries
+            update_metrics = self.iteration(pool) or update_metrics
+            bar.update(config.unroll_length * pool.num_envs)
+            # Bookkeeping at interval boundaries (and a final evaluation).
             steps = self.counters.env_steps
             self.counters.wall_time_s = time.perf_counter() - started
             due_eval = (steps - self.counters.last_eval >= config.eval_interval
@@ -267,6 +230,53 @@ class Trainer:
         self.save()
         bar.close()
         writer.close()
+
+    def make_pool(self) -> EnvPool:
+        """The training envs, reset; a resumed run starts fresh episodes from its own seeds."""
+        pool = EnvPool(self.task, self.config.num_envs)
+        self.observations = pool.reset(seed=self.seed * 1000 + 100 * self.counters.resumes)
+        return pool
+
+    def iteration(self, pool: EnvPool) -> dict[str, float]:
+        """One training iteration: `unroll_length` steps of every env, then (once past the
+        random / refill phase) λ on this rollout and the gradient updates. Returns the
+        update's metrics ({} when there was no update)."""
+        config = self.config
+        algorithm = self.algorithm
+        random_phase = self.counters.env_steps < config.initial_random_steps
+        rollout_costs, on_policy_steps = [], []
+        for _ in range(config.unroll_length):
+            observations = self.observations
+            if random_phase:
+                actions = self.rng.uniform(-1.0, 1.0, (pool.num_envs, 2)).astype(np.float32)
+            else:
+                actions = algorithm.act(torch.from_numpy(observations)).numpy()
+            step = pool.step(actions)
+            rewards = np.stack([step.rewards, -step.costs], axis=-1)  # (r, r_c)
+            self.normalizer.update(torch.from_numpy(rewards))
+            if self.replay is not None:
+                self.replay.add(step.frames, actions, rewards, step.terminated, step.truncated,
+                                step.final_frames)
+            else:
+                on_policy_steps.append((observations, actions, rewards, step))
+            rollout_costs.append(step.costs)
+            self._record_episodes(step)
+            self.observations = step.observations
+            self.counters.env_steps += pool.num_envs
+
+        if self.counters.env_steps < self.counters.refill_until:
+            return {}
+        rollout_constraint_rewards = -torch.from_numpy(np.stack(rollout_costs)).reshape(-1)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.bfloat16):
+            if self.replay is not None:
+                batch = self.replay.sample(config.batch_size, config.sequence_length, self.rng)
+                batch.rewards = self.normalizer.normalize(batch.rewards)
+                metrics = algorithm.update(batch, rollout_constraint_rewards)
+            else:
+                rollout = self._rollout(on_policy_steps)
+                metrics = algorithm.update(rollout, rollout_constraint_rewards)
+        self.counters.updates += 1
+        return metrics
 
     def _log(self, writer: SummaryWriter, with_evaluation: bool,
              update_metrics: dict[str, float]) -> dict[str, Any]:

@@ -22,36 +22,45 @@ REPLICAS = 2
 
 
 class EnsembleMLP(nn.Module):
-    """`members` independent tanh MLPs, evaluated with one batched matmul per layer.
+    """`members` independent tanh MLPs, evaluated with one matmul per layer.
 
-    Critic members are ordered (utility 1, utility 2, constraint 1, constraint 2).
+    Critic members are ordered (utility 1, utility 2, constraint 1, constraint 2). The
+    first layer, whose input all members share, is one (input, members * width) matrix, so
+    the input is never copied per member; later layers are batched (members, in, out).
     """
 
     def __init__(
         self, members: int, input_dim: int, hidden: Sequence[int] = CRITIC_HIDDEN
     ) -> None:
         super().__init__()
-        dims = [input_dim, *hidden, 1]
-        self.weights = nn.ParameterList()
-        self.biases = nn.ParameterList()
-        for fan_in, fan_out in itertools.pairwise(dims):
+        self.members = members
+        self.width = hidden[0]
+
+        def uniform(fan_in: int, *shape: int) -> nn.Parameter:
             bound = 1.0 / math.sqrt(fan_in)  # nn.Linear's default initialisation
-            weight = torch.empty(members, fan_in, fan_out).uniform_(-bound, bound)
-            bias = torch.empty(members, 1, fan_out).uniform_(-bound, bound)
-            self.weights.append(nn.Parameter(weight))
-            self.biases.append(nn.Parameter(bias))
+            return nn.Parameter(torch.empty(*shape).uniform_(-bound, bound))
+
+        self.first_weight = uniform(input_dim, input_dim, members * hidden[0])
+        self.first_bias = uniform(input_dim, members * hidden[0])
+        dims = [*hidden, 1]
+        layers = list(itertools.pairwise(dims))
+        self.weights = nn.ParameterList(uniform(i, members, i, o) for i, o in layers)
+        self.biases = nn.ParameterList(uniform(i, members, 1, o) for i, o in layers)
 
     def forward(self, inputs: torch.Tensor, members: slice = slice(None)) -> torch.Tensor:
         """inputs (N, input_dim), shared by all members -> outputs (members, N)."""
-        hidden = inputs
+        chosen = range(self.members)[members]
+        columns = slice(chosen.start * self.width, chosen.stop * self.width)
+        hidden = torch.addmm(self.first_bias[columns], inputs, self.first_weight[:, columns])
+        hidden = hidden.view(len(inputs), len(chosen), self.width).transpose(0, 1)
+        hidden = torch.tanh(hidden.contiguous())
         *hidden_layers, (output_weight, output_bias) = zip(self.weights, self.biases, strict=True)
         for weight, bias in hidden_layers:
-            # (N, in) @ (M, in, out) broadcasts to (M, N, out); later layers are batched.
-            hidden = torch.tanh(torch.matmul(hidden, weight[members]) + bias[members])
+            hidden = torch.tanh(torch.baddbmm(bias[members], hidden, weight[members]))
         # The output layer is float32 even under a bfloat16 autocast: value differences
         # (the hinge, TD errors) need more than bfloat16's 3 significant digits.
         with torch.autocast("cpu", enabled=False):
-            values = torch.matmul(hidden.float(), output_weight[members]) + output_bias[members]
+            values = torch.baddbmm(output_bias[members], hidden.float(), output_weight[members])
         return values.squeeze(-1)
 
 
