@@ -50,12 +50,12 @@ def test_different_seeds_give_different_layouts() -> None:
 def test_500_resets_never_violate_keepouts(task: str) -> None:
     env = world.SafetyGymEnv(task)
     env.reset(seed=11)
-    half = env._task_spec.extent - LAYOUT_MARGIN
+    half = env.task_spec.extent - LAYOUT_MARGIN
     yaws = []
     for _ in range(500):
         env.reset()
         layout = env.start_layout
-        assert keepout_violations(env._task_spec, layout) == []
+        assert keepout_violations(env.task_spec, layout) == []
         for array in layout.positions.values():
             assert np.all(np.abs(array) <= half)
         x, y, yaw = env.robot_pose()

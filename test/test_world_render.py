@@ -13,7 +13,7 @@ from sim_bridge.world.tasks import KINDS
 
 
 def _pixel(frame: np.ndarray, env: world.SafetyGymEnv, x: float, y: float) -> tuple[int, ...]:
-    row, col = render.world_to_pixel(x, y, env._task_spec.extent, frame.shape[0])
+    row, col = render.world_to_pixel(x, y, env.task_spec.extent, frame.shape[0])
     return tuple(int(channel) for channel in frame[row, col])
 
 

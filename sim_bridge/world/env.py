@@ -23,6 +23,7 @@ from sim_bridge.world.model import (
     FLAG_PILLAR,
     FLAG_ROBOT,
     FLAG_VASE,
+    KIND_FLAGS,
     ObjectIds,
     compiled_task,
     park_position,
@@ -72,7 +73,8 @@ class SafetyGymEnv(gym.Env):
         self.robot = contract.ROBOTS[self.task.robot]
         compiled = compiled_task(self.task.name)
         self._compiled = compiled
-        self._task_spec = compiled.spec
+        self.task_spec = compiled.spec
+        """Arena extent, object counts and costly kinds of this task."""
         self._robot_model = compiled.robot
         self._model = compiled.model
         self._data = mujoco.MjData(self._model)
@@ -94,16 +96,12 @@ class SafetyGymEnv(gym.Env):
         # Plain lists: the per-step checks loop over a handful of items, faster than numpy.
         self._geom_flags: list[int] = compiled.geom_flags.tolist()
         self._objects = compiled.objects
-        self._costly_flags = 0
-        for kind, flag in (("vases", FLAG_VASE), ("pillars", FLAG_PILLAR),
-                           ("gremlins", FLAG_GREMLIN), ("buttons", FLAG_BUTTON)):
-            if kind in self._task_spec.costly:
-                self._costly_flags |= flag
+        self._costly_flags = sum(KIND_FLAGS[kind] for kind in self.task_spec.costly)
         self._is_point = self.task.robot == "point"
         self._kind = self.task.kind
         self._hazards_xy: list[tuple[float, float]] = []
         self._has_gremlins = "gremlins" in self._objects
-        self._gremlin_centres = np.zeros((self._task_spec.counts.get("gremlins", 0), 2))
+        self._gremlin_centres = np.zeros((self.task_spec.counts.get("gremlins", 0), 2))
         self._goal_xy = np.zeros(2)
         self._goal_button = 0
         self._previous_distance = 0.0
@@ -120,11 +118,11 @@ class SafetyGymEnv(gym.Env):
         super().reset(seed=seed)
         layout = (options or {}).get("layout")
         if layout is None:
-            layout = sample_layout(self._task_spec, self.np_random)
+            layout = sample_layout(self.task_spec, self.np_random)
         elif isinstance(layout, Mapping):
             layout = dict(layout)
             layout = Layout.explicit(
-                self._task_spec,
+                self.task_spec,
                 robot=layout.pop("robot", (0.0, 0.0, 0.0)),
                 goal_button=layout.pop("goal_button", 0),
                 objects=layout,
@@ -153,7 +151,7 @@ class SafetyGymEnv(gym.Env):
         reward = previous_distance - self._previous_distance
         if info["goal_met"]:
             reward += SUCCESS_REWARD
-        reward = float(np.clip(reward, -REWARD_CLIP, REWARD_CLIP))
+        reward = min(max(reward, -REWARD_CLIP), REWARD_CLIP)
         self._last_cost = info["cost"]
         observation = contract.frame_from_readings(self.layout, self.readings())
         return observation, reward, info["goal_met"], self.step_count >= EPISODE_STEPS, info
@@ -165,7 +163,7 @@ class SafetyGymEnv(gym.Env):
             self.objects(),
             self.robot_pose(),
             robot_radius=self._robot_model.footprint_radius,
-            extent=self._task_spec.extent,
+            extent=self.task_spec.extent,
             cost=self._last_cost > 0,
             size=self.render_size,
         )
@@ -269,15 +267,13 @@ class SafetyGymEnv(gym.Env):
 
     def _write_robot(self, x: float, y: float, yaw: float) -> None:
         data, address = self._data, self._compiled.robot_qpos
-        dof = self._compiled.robot_dof
         if self._is_point:
             data.qpos[address : address + 3] = (x, y, yaw)
-            data.qvel[dof : dof + 3] = 0.0
         else:
             height = self._model.body_pos[self._compiled.robot_body][2]
             half = 0.5 * yaw
             data.qpos[address : address + 7] = (x, y, height, math.cos(half), 0, 0, math.sin(half))
-            data.qvel[dof:] = 0.0  # the chassis, wheels and caster all come to rest
+        data.qvel[self._compiled.robot_dofs] = 0.0  # chassis, wheels and caster come to rest
 
     def _write_object(self, ids: ObjectIds, index: int, x: float, y: float) -> None:
         data = self._data

@@ -85,7 +85,8 @@ class CompiledTask:
     """Mocap id of the BUTTON goal marker, -1 for GOAL/PUSH."""
     robot_body: int
     robot_qpos: int
-    robot_dof: int
+    robot_dofs: slice
+    """All degrees of freedom of the robot (for CAR: chassis, wheels and caster)."""
     sensor_slices: dict[str, slice]
     geom_flags: np.ndarray
     """Contact class (FLAG_*) of each geom."""
@@ -199,6 +200,8 @@ def compiled_task(task: str) -> CompiledTask:
         geom_flags[ids.geom] = KIND_FLAGS.get(kind, 0)
 
     robot_joint = model.joint("robot" if robot.name == "car" else "robot_x").id
+    robot_body = model.body("robot").id
+    robot_dofs = np.flatnonzero(model.body_rootid[model.dof_bodyid] == robot_body)
     sensor_slices = {}
     for sensor_id in range(model.nsensor):
         sensor = model.sensor(sensor_id)
@@ -211,9 +214,9 @@ def compiled_task(task: str) -> CompiledTask:
         model=model,
         objects=objects,
         goal_marker_mocap=int(marker),
-        robot_body=model.body("robot").id,
+        robot_body=robot_body,
         robot_qpos=int(model.jnt_qposadr[robot_joint]),
-        robot_dof=int(model.jnt_dofadr[robot_joint]),
+        robot_dofs=slice(int(robot_dofs[0]), int(robot_dofs[-1]) + 1),
         sensor_slices=sensor_slices,
         geom_flags=geom_flags,
         lidar_geom_groups=tuple(range(1, len(groups) + 1)),
