@@ -1,8 +1,8 @@
 """Random layouts: where the robot and every object start an episode.
 
-Objects are placed in descending keep-out order (the robot counts as an object with
-keep-out 0.15), each uniformly inside the arena shrunk by a margin, rejecting a draw that is
-closer to an earlier placement than the sum of the two keep-outs.
+Objects are placed in descending keep-out order (the robot counts as an object with keep-out
+tasks.ROBOT_KEEPOUT), each uniformly inside the arena shrunk by a margin, rejecting a draw
+that is closer to an earlier placement than the sum of the two keep-outs.
 """
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ class Layout:
 
 def keepout_violations(spec: TaskSpec, layout: Layout) -> list[str]:
     """Pairs of placed things closer than the sum of their keep-outs ([] if none)."""
-    names, points, keepouts = ["robot"], [layout.robot[:2]], [ROBOT_KEEPOUT]
+    names, points, keepouts = ["robot"], [layout.robot[:2]], [ROBOT_KEEPOUT[spec.task.robot]]
     for kind, array in layout.positions.items():
         for index, xy in enumerate(array):
             if not np.isnan(xy).any():
@@ -91,7 +91,7 @@ def keepout_violations(spec: TaskSpec, layout: Layout) -> list[str]:
 def sample_layout(spec: TaskSpec, rng: np.random.Generator) -> Layout:
     """A random layout with every keep-out respected; raises LayoutError if none is found."""
     # Descending keep-out; sort is stable, so ties keep the task's kind order.
-    items = [("robot", 0, ROBOT_KEEPOUT)] + [
+    items = [("robot", 0, ROBOT_KEEPOUT[spec.task.robot])] + [
         (kind, index, KINDS[kind].keepout)
         for kind in spec.kinds
         for index in range(spec.counts[kind])

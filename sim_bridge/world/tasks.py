@@ -9,7 +9,9 @@ from seditor_ros import contract
 OBJECT_HEIGHT = 0.4
 """Every object a lidar must see is 0.4 m tall, so the rays at contract.LIDAR_HEIGHT hit it."""
 
-ROBOT_KEEPOUT = 0.15
+ROBOT_KEEPOUT = {"point": 0.15, "car": 0.2}
+"""The spec's 0.15 fits POINT (nose at 0.16 m); CAR's wheels reach 0.19 m from its centre, so
+with 0.15 about 1 % of CAR layouts started touching a vase or button (ours: 0.2)."""
 LAYOUT_MARGIN = 0.3
 """Objects are placed inside the task extents shrunk by this margin."""
 
