@@ -15,8 +15,6 @@ import argparse
 import tempfile
 import time
 
-import torch
-
 from seditor_ros.training.cli import _parse_overrides
 from seditor_ros.training.config import make_config
 from seditor_ros.training.trainer import Trainer
@@ -24,7 +22,6 @@ from seditor_ros.training.trainer import Trainer
 
 def measure(algorithm: str, preset: str, seconds: float, overrides: dict) -> dict[str, float]:
     config = make_config(preset, algorithm, **overrides)
-    torch.set_num_threads(config.torch_threads)
     with tempfile.TemporaryDirectory() as run_dir:
         trainer = Trainer("PointGoal1", algorithm, config, seed=0, run_dir=run_dir)
         pool = trainer.make_pool()

@@ -42,8 +42,10 @@ def train_main(argv: list[str] | None = None) -> None:
         "  cpu (default): table 6 except, for off-policy algorithms,\n"
         f"{describe_cpu_deviations()}\n"
         "  PPO-Lag and FOCOPS use table 6 in both presets.\n\n"
-        "resume: the replay buffer is not saved; after --resume it is refilled with\n"
-        "initial_random_steps env steps of the restored policy before updates continue.",
+        "resume: the run continues with its saved config (--preset and --set are ignored)\n"
+        "and counters; the replay buffer is not saved: after --resume it is refilled with\n"
+        "initial_random_steps env steps of the restored policy before updates continue.\n"
+        "Rows of metrics.csv written after the last checkpoint are dropped, then appended.",
     )
     parser.add_argument("--task", default="PointGoal1", help="task, e.g. PointGoal1 or CarPush2")
     parser.add_argument("--algo", default="seditor", choices=ALGORITHMS, help="algorithm")
@@ -70,7 +72,6 @@ def train_main(argv: list[str] | None = None) -> None:
     else:
         config = make_config(args.preset, args.algo, **_parse_overrides(args.set))
         trainer = Trainer(args.task, args.algo, config, args.seed, args.run_dir, command)
-    torch.set_num_threads(trainer.config.torch_threads)
     trainer.train(args.env_steps, progress=not args.no_progress)
     evaluation = trainer.last_evaluation
     print(f"done: {trainer.counters.env_steps} env steps; eval success "

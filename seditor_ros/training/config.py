@@ -94,7 +94,7 @@ PAPER_ON_POLICY = {
 CPU_DEVIATIONS: dict[str, tuple[Any, str]] = {
     "batch_size": (
         128,
-        "1024 sequences x 8 steps cost ~1 s per update on one CPU core; 128 keeps 1 M "
+        "1024 sequences x 8 steps cost ~2 s per update on one CPU core; 128 keeps 1 M "
         "SEditor steps near 20 min (8x fewer samples per update than the paper)",
     ),
     "bfloat16": (

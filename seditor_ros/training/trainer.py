@@ -96,6 +96,7 @@ class Trainer:
         self.run_dir = Path(run_dir)
         self.command = command
         self.layout = contract.layout_for_task(self.task)
+        torch.set_num_threads(config.torch_threads)  # process-wide; 1 is fastest on 2 cores
         torch.manual_seed(seed)
         self.rng = np.random.default_rng(seed)
         self.algorithm: Algorithm = make_algorithm(algorithm_name, self.layout.stacked_dim, config)
@@ -264,7 +265,9 @@ class Trainer:
             self.observations = step.observations
             self.counters.env_steps += pool.num_envs
 
-        if self.counters.env_steps < self.counters.refill_until:
+        if self.counters.env_steps < self.counters.refill_until or (
+            self.replay is not None and not self.replay.num_starts(config.sequence_length).any()
+        ):
             return {}
         rollout_constraint_rewards = -torch.from_numpy(np.stack(rollout_costs)).reshape(-1)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.bfloat16):

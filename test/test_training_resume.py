@@ -1,0 +1,75 @@
+"""kill -9 a real seditor-train run, --resume it: the step counter continues from the last
+checkpoint and metrics.csv is appended to (rows after that checkpoint are dropped)."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from seditor_ros.policy import ShieldPolicy
+from seditor_ros.training.state import load_state
+
+TRAIN = str(Path(sys.executable).parent / "seditor-train")
+TINY = ["--task", "PointGoal1", "--algo", "seditor", "--seed", "1", "--no-progress",
+        "--set", "num_envs=4", "--set", "initial_random_steps=200", "--set", "batch_size=8",
+        "--set", "log_interval=100", "--set", "checkpoint_interval=400",
+        "--set", "eval_interval=1000000000", "--set", "eval_episodes=1",
+        "--set", "replay_capacity=20000"]
+
+
+def metrics_steps(run_dir: Path) -> list[int]:
+    with (run_dir / "metrics.csv").open(newline="") as file:
+        return [int(row["env_steps"]) for row in csv.DictReader(file)]
+
+
+def test_resume_after_kill_continues_the_counter_and_appends_metrics(tmp_path) -> None:
+    run_dir = tmp_path / "run"
+    process = subprocess.Popen([TRAIN, *TINY, "--env-steps", "1000000", "--run-dir", str(run_dir)],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 120
+        # Wait for a checkpoint and for metrics rows written after it, then kill -9.
+        while time.monotonic() < deadline:
+            state_file = run_dir / "trainer_state.safetensors"
+            if state_file.exists() and (run_dir / "metrics.csv").exists() and \
+                    max(metrics_steps(run_dir)) > 400 + 200:
+                break
+            assert process.poll() is None, process.stderr.read().decode()
+            time.sleep(0.05)
+        os.kill(process.pid, signal.SIGKILL)
+        process.wait(timeout=10)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    checkpoint = load_state(run_dir / "trainer_state.safetensors")["counters"]
+    killed_at = max(metrics_steps(run_dir))
+    assert checkpoint["env_steps"] < killed_at  # some rows came after the last checkpoint
+
+    target = killed_at + 600
+    subprocess.run([TRAIN, *TINY, "--env-steps", str(target), "--run-dir", str(run_dir),
+                    "--resume"], check=True, capture_output=True, timeout=120)
+
+    state = load_state(run_dir / "trainer_state.safetensors")
+    assert state["counters"]["resumes"] == 1
+    assert state["counters"]["env_steps"] >= target
+    assert state["counters"]["updates"] > checkpoint["updates"]
+    steps = metrics_steps(run_dir)
+    assert steps == sorted(set(steps))  # appended, no duplicated or rewound rows
+    assert steps[0] == 100 and steps[-1] >= target
+    resumed_rows = [value for value in steps if value > checkpoint["env_steps"]]
+    assert resumed_rows[0] > checkpoint["env_steps"]  # the counter continued
+    policy = ShieldPolicy.load(run_dir / "policy.safetensors", require_editor=True)
+    assert policy.metadata["steps"] == state["counters"]["env_steps"]
+    assert "--resume" in policy.metadata["command"]
+    assert policy.metadata["evaluation"]["episodes"] == 1
+
+
+def test_a_used_run_dir_needs_resume(tmp_path) -> None:
+    run_dir = tmp_path / "run"
+    args = [TRAIN, *TINY, "--env-steps", "240", "--run-dir", str(run_dir)]
+    subprocess.run(args, check=True, capture_output=True, timeout=120)
+    again = subprocess.run(args, capture_output=True, text=True, timeout=120)
+    assert again.returncode != 0 and "--resume" in again.stderr
