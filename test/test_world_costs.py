@@ -101,6 +101,16 @@ def test_box_on_the_goal_terminates(robot: str) -> None:
     assert terminated and info["goal_met"]
 
 
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_pushing_the_box_onto_the_goal_succeeds(robot: str) -> None:
+    env = world.SafetyGymEnv(f"{robot}Push1")
+    env.reset(options={"layout": {"robot": (0, 0, 0), "box": [(0.4, 0.0)], "goal": [(1.3, 0.0)]}})
+    infos = _drive(env, np.array([0.6, 0.0], dtype=np.float32), 150)
+    assert infos[-1]["goal_met"]
+    (box,) = [item for item in env.objects() if item.group == "box"]
+    assert box.x > 1.0
+
+
 def test_reward_is_progress_towards_the_goal() -> None:
     env = world.SafetyGymEnv("PointGoal1")
     env.reset(options={"layout": {"robot": (0, 0, 0), "goal": [(1.2, 0.0)]}})

@@ -159,7 +159,7 @@ CAR = RobotModel(
     <ballangvel name="caster_angular_velocity" joint="caster"/>
 """,
     servo_gain=((0.01 + 0.0001) / 0.01, (0.01 + 0.0001) / 0.01),
-    footprint_radius=0.15,
+    footprint_radius=0.18,
     box_half_size=0.15,
     wheel_radius=0.05,
     wheel_track=0.25,
