@@ -55,6 +55,13 @@ def test_readings_carry_ros_types_and_car_caster_quaternion() -> None:
     assert readings.caster_angular_velocity is not None
 
 
+def test_non_finite_actions_are_refused() -> None:
+    env = world.SafetyGymEnv("PointGoal1")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="non-finite"):
+        env.step(np.array([np.nan, 0.0], dtype=np.float32))
+
+
 def test_thousand_steps_truncate_exactly_once() -> None:
     env = gym.make("seditor/PointGoal1-v0")
     env.reset(seed=3)

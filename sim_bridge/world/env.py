@@ -137,6 +137,8 @@ class SafetyGymEnv(gym.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         data = self._data
         forward, turn = contract.action_to_velocity(self.robot.name, action)
+        if not (math.isfinite(forward) and math.isfinite(turn)):
+            raise ValueError(f"non-finite action {action!r}")  # MuJoCo would zero it silently
         data.ctrl[0], data.ctrl[1] = self._robot_model.command_to_ctrl(forward, turn)
         if self._has_gremlins:
             self._move_gremlins(data.time + self.robot.control_dt)
