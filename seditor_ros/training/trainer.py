@@ -130,6 +130,7 @@ class Trainer:
 
     def save(self) -> None:
         """Policy checkpoint, then full trainer state; each written atomically."""
+        self.counters.last_checkpoint = self.counters.env_steps
         save_checkpoint(
             self.run_dir / POLICY_FILE,
             self.algorithm.policy_tensors(),
@@ -140,7 +141,6 @@ class Trainer:
             ),
         )
         save_state(self.run_dir / STATE_FILE, self.state())
-        self.counters.last_checkpoint = self.counters.env_steps
 
     @classmethod
     def resume(cls, run_dir: str | Path, command: str = "") -> Trainer:
