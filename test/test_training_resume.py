@@ -1,5 +1,6 @@
 """kill -9 a real seditor-train run, --resume it: the step counter continues from the last
-checkpoint and metrics.csv is appended to (rows after that checkpoint are dropped)."""
+checkpoint and metrics.csv is appended to (rows after that checkpoint are dropped). A used
+run directory is refused without --resume."""
 
 import csv
 import os
@@ -49,6 +50,9 @@ def test_resume_after_kill_continues_the_counter_and_appends_metrics(tmp_path) -
     assert checkpoint["env_steps"] < killed_at  # some rows came after the last checkpoint
 
     target = killed_at + 600
+    refused = subprocess.run([TRAIN, *TINY, "--env-steps", str(target), "--run-dir", str(run_dir)],
+                             capture_output=True, text=True, timeout=120)
+    assert refused.returncode != 0 and "--resume" in refused.stderr  # never silently restarts
     subprocess.run([TRAIN, *TINY, "--env-steps", str(target), "--run-dir", str(run_dir),
                     "--resume"], check=True, capture_output=True, timeout=120)
 
@@ -66,10 +70,3 @@ def test_resume_after_kill_continues_the_counter_and_appends_metrics(tmp_path) -
     assert "--resume" in policy.metadata["command"]
     assert policy.metadata["evaluation"]["episodes"] == 1
 
-
-def test_a_used_run_dir_needs_resume(tmp_path) -> None:
-    run_dir = tmp_path / "run"
-    args = [TRAIN, *TINY, "--env-steps", "240", "--run-dir", str(run_dir)]
-    subprocess.run(args, check=True, capture_output=True, timeout=120)
-    again = subprocess.run(args, capture_output=True, text=True, timeout=120)
-    assert again.returncode != 0 and "--resume" in again.stderr
