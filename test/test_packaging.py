@@ -87,6 +87,11 @@ def test_the_installed_safety_editor_starts_with_ros_args_and_publishes(
         assert process.poll() is None
     finally:
         process.terminate()
-        output = process.communicate(timeout=20)[0]
+        try:
+            output = process.communicate(timeout=20)[0]
+        except subprocess.TimeoutExpired:
+            process.kill()  # never leave a node running behind the test
+            output = process.communicate()[0]
         ros.close()
+    assert process.returncode in (0, -15), output
     assert f"editing PointGoal1 commands with {checkpoint}" in output, output
