@@ -202,3 +202,14 @@ def test_every_algorithm_trains_and_ships_a_loadable_policy(algorithm, tmp_path)
     actions = shield.act(trainer.observations)
     expected = trainer.algorithm.act(torch.from_numpy(trainer.observations), deterministic=True)
     np.testing.assert_allclose(actions, expected.numpy(), atol=1e-6)
+
+
+def test_lagrangian_steps_once_per_iteration_however_many_updates(tmp_path) -> None:
+    config = make_config("cpu", "sac-lag", num_envs=2, initial_random_steps=40, batch_size=4,
+                         updates_per_iteration=3, replay_capacity=2000)
+    trainer = Trainer("PointGoal1", "sac-lag", config, seed=0, run_dir=tmp_path)
+    pool = trainer.make_pool()
+    while trainer.counters.updates == 0:
+        trainer.iteration(pool)
+    assert trainer.counters.updates == 3
+    assert trainer.algorithm.lagrangian.optimizer.state_dict()["state"][0]["step"] == 1

@@ -31,7 +31,8 @@ class TrainConfig:
     sequence_length: int = 8
     """Length of the sampled sequences for TD(λ) / GAE."""
     updates_per_iteration: int = 1
-    """Gradient updates per training iteration."""
+    """Gradient updates per training iteration (off-policy: mini-batches; PPO-Lag and
+    FOCOPS: epochs over the whole rollout)."""
     replay_capacity: int = 1_600_000
     """Transitions kept in the replay buffer (all envs together)."""
     gamma: float = 0.99

@@ -271,14 +271,16 @@ class Trainer:
             return {}
         rollout_constraint_rewards = -torch.from_numpy(np.stack(rollout_costs)).reshape(-1)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.bfloat16):
-            if self.replay is not None:
+            if self.replay is None:  # on-policy: the epochs over the rollout are inside
+                self.counters.updates += 1
+                return algorithm.update(self._rollout(on_policy_steps), rollout_constraint_rewards)
+            for update in range(config.updates_per_iteration):
                 batch = self.replay.sample(config.batch_size, config.sequence_length, self.rng)
                 batch.rewards = self.normalizer.normalize(batch.rewards)
-                metrics = algorithm.update(batch, rollout_constraint_rewards)
-            else:
-                rollout = self._rollout(on_policy_steps)
-                metrics = algorithm.update(rollout, rollout_constraint_rewards)
-        self.counters.updates += 1
+                # λ steps once per iteration, on this rollout.
+                rollout = rollout_constraint_rewards if update == 0 else None
+                metrics = algorithm.update(batch, rollout)
+                self.counters.updates += 1
         return metrics
 
     def _log(self, writer: SummaryWriter, with_evaluation: bool,

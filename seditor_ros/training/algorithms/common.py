@@ -118,9 +118,17 @@ class Algorithm:
         """Executed actions (N, 2) in [-1, 1] for stacked observations (N, D)."""
         raise NotImplementedError
 
-    def update(self, data: Any, rollout_constraint_rewards: torch.Tensor) -> dict[str, float]:
-        """One training iteration's updates: λ on the rollout's raw r_c, then gradients."""
+    def update(
+        self, data: Any, rollout_constraint_rewards: torch.Tensor | None
+    ) -> dict[str, float]:
+        """λ on the rollout's raw r_c (None: a further update of the same iteration, λ is
+        stepped once per iteration), then the gradient updates on `data`."""
         raise NotImplementedError
+
+    def _update_lagrangian(self, rollout_constraint_rewards: torch.Tensor | None) -> float:
+        if rollout_constraint_rewards is not None:
+            self.lagrangian.update(rollout_constraint_rewards)
+        return float(self.lagrangian.value)
 
     def policy_tensors(self) -> dict[str, torch.Tensor]:
         """The shipped checkpoint's tensors, prefixed 'um.'/'se.' or 'policy.'."""

@@ -68,10 +68,10 @@ class OnPolicyLagrangian(Algorithm):
         return self.policy.sample(observations)[0]
 
     def update(
-        self, rollout: Rollout, rollout_constraint_rewards: torch.Tensor
+        self, rollout: Rollout, rollout_constraint_rewards: torch.Tensor | None
     ) -> dict[str, float]:
         config = self.config
-        lam = self.lagrangian.update(rollout_constraint_rewards)
+        lam = self._update_lagrangian(rollout_constraint_rewards)
 
         observation_dim = rollout.observations.shape[-1]
         states = rollout.observations.reshape(-1, observation_dim)

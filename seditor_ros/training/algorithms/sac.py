@@ -65,10 +65,10 @@ class SACLagrangian(Algorithm):
         return float(self.lagrangian.value) if self.constrained else 0.0
 
     def update(
-        self, batch: SequenceBatch, rollout_constraint_rewards: torch.Tensor
+        self, batch: SequenceBatch, rollout_constraint_rewards: torch.Tensor | None
     ) -> dict[str, float]:
         config = self.config
-        lam = self.lagrangian.update(rollout_constraint_rewards) if self.constrained else 0.0
+        lam = self._update_lagrangian(rollout_constraint_rewards) if self.constrained else 0.0
 
         observations = batch.observations
         num_sequences, length, observation_dim = observations.shape

@@ -85,10 +85,10 @@ class SEditor(Algorithm):
         return self.sample_actions(observations)[0]
 
     def update(
-        self, batch: SequenceBatch, rollout_constraint_rewards: torch.Tensor
+        self, batch: SequenceBatch, rollout_constraint_rewards: torch.Tensor | None
     ) -> dict[str, float]:
         config = self.config
-        lam = self.lagrangian.update(rollout_constraint_rewards)
+        lam = self._update_lagrangian(rollout_constraint_rewards)
 
         observations = batch.observations
         num_sequences, length, observation_dim = observations.shape
