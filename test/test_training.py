@@ -8,6 +8,12 @@ import torch
 from seditor_ros import contract
 from seditor_ros.policy import ShieldPolicy
 from seditor_ros.policy.networks import ALGORITHMS, EDITOR_ALGORITHMS
+from seditor_ros.training.algorithms.common import (
+    REPLICAS,
+    UTILITY_MEMBERS,
+    EnsembleMLP,
+    min_over_replicas,
+)
 from seditor_ros.training.algorithms.seditor import hinge_distance
 from seditor_ros.training.cli import train_main
 from seditor_ros.training.config import CPU_DEVIATIONS, TrainConfig, make_config
@@ -213,3 +219,17 @@ def test_lagrangian_steps_once_per_iteration_however_many_updates(tmp_path) -> N
         trainer.iteration(pool)
     assert trainer.counters.updates == 3
     assert trainer.algorithm.lagrangian.optimizer.state_dict()["state"][0]["step"] == 1
+
+
+def test_critic_ensemble_members_are_independent_and_sliceable() -> None:
+    torch.manual_seed(0)
+    critics = EnsembleMLP(2 * REPLICAS, input_dim=5, hidden=(8, 8, 8))
+    inputs = torch.randn(7, 5)
+    everything = critics(inputs)
+    assert everything.shape == (4, 7)
+    torch.testing.assert_close(critics(inputs, UTILITY_MEMBERS), everything[:REPLICAS])
+    everything[0].sum().backward()  # member 0 alone: other members' weights get no gradient
+    assert critics.first_weight.grad[:, 8:].abs().sum() == 0
+    assert critics.weights[0].grad[1:].abs().sum() == 0
+    values = torch.tensor([[1.0], [2.0], [-3.0], [-1.0]])  # (u1, u2, c1, c2)
+    assert min_over_replicas(values).flatten().tolist() == [1.0, -3.0]
