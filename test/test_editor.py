@@ -145,18 +145,24 @@ def test_each_stamped_proposal_is_edited_with_its_own_sensor_set(ros, checkpoint
 
 
 @pytest.mark.parametrize(
-    ("fault", "cause", "level"),
+    ("fault", "cause", "level", "logged_as"),
     [
-        ("missing_sensor", "no message yet on /scan/vases", DiagnosticStatus.STALE),
-        ("stale_sensor", "older than 0.25 s on /imu", DiagnosticStatus.STALE),
-        ("stale_proposal", "proposal older than 0.25 s", DiagnosticStatus.STALE),
-        ("nan_proposal", "invalid proposal: non-finite", DiagnosticStatus.ERROR),
-        ("wrong_ray_count", "lidar goal: expected 64 rays, got 63", DiagnosticStatus.ERROR),
-        ("nan_ranges", "lidar hazards: NaN in 2 of 64 ranges", DiagnosticStatus.ERROR),
+        ("missing_sensor", "no message yet on /scan/vases", DiagnosticStatus.STALE,
+         "no message yet on"),
+        ("stale_sensor", "older than 0.25 s on /imu", DiagnosticStatus.STALE,
+         "sensor input older than"),
+        ("stale_proposal", "proposal older than 0.25 s", DiagnosticStatus.STALE,
+         "proposal older than"),
+        ("nan_proposal", "invalid proposal: non-finite", DiagnosticStatus.ERROR,
+         "invalid proposal"),
+        ("wrong_ray_count", "lidar goal: expected 64 rays, got 63", DiagnosticStatus.ERROR,
+         "invalid sensor input"),
+        ("nan_ranges", "lidar hazards: NaN in 2 of 64 ranges", DiagnosticStatus.ERROR,
+         "invalid sensor input"),
     ],
 )
 def test_fault_stops_the_robot_names_the_cause_and_recovers(
-    ros, checkpoint, fault: str, cause: str, level: bytes
+    ros, checkpoint, fault: str, cause: str, level: bytes, logged_as: str
 ) -> None:
     loop = EditorLoop(ros, checkpoint)
     faulty = {
@@ -169,6 +175,7 @@ def test_fault_stops_the_robot_names_the_cause_and_recovers(
     }[fault]
     if fault != "missing_sensor":  # that one is missing from the start
         assert loop.run_until(loop.editing), "never edited"
+    resumed_before = _count(loop.logs, "editing resumed")
     loop.commands.clear()
     # Within its timeout (0.25 s) plus the fail-safe period; bounded generously, not timed.
     assert loop.run_until(lambda: loop.commands and _is_zero(loop.commands[-1]), 3.0, **faulty)
@@ -177,11 +184,14 @@ def test_fault_stops_the_robot_names_the_cause_and_recovers(
     ]
     loop.run(0.5, **faulty)  # the fault persists: still zero, logged once
     assert all(_is_zero(command) for command in loop.commands[-5:])
-    kind_logs = [log for log in loop.logs if cause.split(":")[0] in log and "fail-safe" in log]
-    assert len(kind_logs) == 1, kind_logs
+    assert _count(loop.logs, f"fail-safe (zero velocity): {logged_as}") == 1, loop.logs
     assert loop.run_until(loop.editing, 5.0), "did not recover"
     assert loop.run_until(lambda: loop.status_says("editing", DiagnosticStatus.OK), 3.0)
-    assert any("editing resumed" in log for log in loop.logs)
+    assert ros.spin_until(lambda: _count(loop.logs, "editing resumed") > resumed_before, 3.0)
+
+
+def _count(logs: list[str], text: str) -> int:
+    return sum(text in log for log in logs)
 
 
 def _with_ranges(readings, group: str, ranges: np.ndarray):
