@@ -99,3 +99,9 @@ def test_wrong_tensor_shape_and_missing_tensor_are_named(tmp_path) -> None:
         ShieldPolicy.load(path)
     assert "tensor se.head.weight has shape (4, 100), expected (4, 256)" in str(error.value)
     assert "missing tensor um.head.bias" in str(error.value)
+
+
+def test_checkpoints_are_readable_by_others(tmp_path) -> None:
+    path = tmp_path / "shared.safetensors"
+    save_initial_checkpoint(path, "PointGoal1", seed=0)
+    assert path.stat().st_mode & 0o777 == 0o644

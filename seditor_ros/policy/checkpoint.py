@@ -57,6 +57,7 @@ def write_atomically(path: Path, payload: bytes) -> None:
         dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"
     )
     try:
+        os.fchmod(descriptor, 0o644)  # mkstemp makes 0600; checkpoints are shipped and shared
         with os.fdopen(descriptor, "wb") as file:
             file.write(payload)
             file.flush()
