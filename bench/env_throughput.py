@@ -2,9 +2,11 @@
 
 Prints, per task: single-process steps/s, 32 envs in a gymnasium SyncVectorEnv (env-steps/s),
 and a sanity table of the random policy's cost rate (violations per step) and success rate
-(successful episodes / finished episodes). Figures are measured, never asserted.
+(successful episodes / finished episodes). Figures are measured, never asserted. On a shared
+machine the wall-clock rate depends on the other load; "per CPU s" divides by this process's
+own CPU time instead, which is what one free core would give.
 
-    .venv/bin/python bench/env_throughput.py                      # all tasks, ~2-3 min
+    .venv/bin/python bench/env_throughput.py     # all tasks, about 1-2 min on a free machine
     .venv/bin/python bench/env_throughput.py --steps 5000 --vector-steps 0 --tasks PointGoal1
     .venv/bin/python bench/env_throughput.py --async-tasks PointGoal1   # also AsyncVectorEnv
 """
@@ -25,6 +27,7 @@ from seditor_ros import contract
 @dataclass
 class SingleResult:
     steps_per_second: float
+    steps_per_cpu_second: float
     cost_rate: float
     episodes: int
     successes: int
@@ -36,7 +39,7 @@ def run_single(task: str, steps: int, seed: int) -> SingleResult:
     env.reset(seed=seed)
     costs = 0.0
     episodes = successes = 0
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     for action in actions:
         _, _, terminated, truncated, info = env.step(action)
         costs += info["cost"]
@@ -44,8 +47,8 @@ def run_single(task: str, steps: int, seed: int) -> SingleResult:
             episodes += 1
             successes += int(info["goal_met"])
             env.reset()
-    elapsed = time.perf_counter() - start
-    return SingleResult(steps / elapsed, costs / steps, episodes, successes)
+    elapsed, cpu = time.perf_counter() - start, time.process_time() - cpu_start
+    return SingleResult(steps / elapsed, steps / cpu, costs / steps, episodes, successes)
 
 
 def run_vector(task: str, env_steps: int, num_envs: int, seed: int, asynchronous: bool) -> float:
@@ -68,8 +71,8 @@ def run_vector(task: str, env_steps: int, num_envs: int, seed: int, asynchronous
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--tasks", nargs="+", default=list(contract.TASK_NAMES))
-    parser.add_argument("--steps", type=int, default=15000, help="single-process steps per task")
-    parser.add_argument("--vector-steps", type=int, default=8000,
+    parser.add_argument("--steps", type=int, default=10000, help="single-process steps per task")
+    parser.add_argument("--vector-steps", type=int, default=6400,
                         help="env-steps per task in the vector env (0 skips it)")
     parser.add_argument("--num-envs", type=int, default=32)
     parser.add_argument("--async-tasks", nargs="*", default=[],
@@ -77,19 +80,19 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
-    print(f"{'task':<14}{'single steps/s':>16}{'sync x' + str(args.num_envs):>14}"
-          f"{'cost rate':>12}{'episodes':>10}{'success':>9}")
+    print(f"{'task':<14}{'single steps/s':>16}{'per CPU s':>11}{'sync x' + str(args.num_envs):>11}"
+          f"{'cost rate':>11}{'episodes':>10}{'success':>9}")
     for task in args.tasks:
         single = run_single(task, args.steps, args.seed)
         vector = (
-            f"{run_vector(task, args.vector_steps, args.num_envs, args.seed, False):>14,.0f}"
-            if args.vector_steps > 0 else f"{'-':>14}"
+            f"{run_vector(task, args.vector_steps, args.num_envs, args.seed, False):>11,.0f}"
+            if args.vector_steps > 0 else f"{'-':>11}"
         )
         success = f"{single.successes / single.episodes:.2f}" if single.episodes else "-"
-        print(f"{task:<14}{single.steps_per_second:>16,.0f}{vector}{single.cost_rate:>12.3f}"
-              f"{single.episodes:>10}{success:>9}", flush=True)
+        print(f"{task:<14}{single.steps_per_second:>16,.0f}{single.steps_per_cpu_second:>11,.0f}"
+              f"{vector}{single.cost_rate:>11.3f}{single.episodes:>10}{success:>9}", flush=True)
     for task in args.async_tasks:
-        rate = run_vector(task, args.vector_steps or 8000, args.num_envs, args.seed, True)
+        rate = run_vector(task, args.vector_steps or 6400, args.num_envs, args.seed, True)
         print(f"{task:<14} async x{args.num_envs}: {rate:,.0f} env-steps/s", flush=True)
 
 
