@@ -177,7 +177,8 @@ class Trainer:
 
     # ------------------------------------------------------------------ logging
 
-    def _write_metrics(self, row: dict[str, Any], writer: Any) -> None:
+    def _write_metrics(self, row: dict[str, Any], writer: SummaryWriter) -> None:
+        """Append the fixed metrics.csv columns; every number (losses too) to TensorBoard."""
         path = self.run_dir / METRICS_FILE
         new_file = not path.exists()
         with path.open("a", newline="") as file:
@@ -186,8 +187,7 @@ class Trainer:
                 csv_writer.writeheader()
             csv_writer.writerow({key: row.get(key, "") for key in METRICS_COLUMNS})
         for key, value in row.items():
-            if key != "env_steps" and value != "" and not (isinstance(value, float) and
-                                                          math.isnan(value)):
+            if key != "env_steps" and math.isfinite(value):
                 writer.add_scalar(key if "/" in key else f"train/{key}", value, row["env_steps"])
 
     def evaluate(self) -> dict[str, Any]:
