@@ -120,9 +120,10 @@ def run_episodes(
         steps += active
         violations += (step.costs > 0) & active
         returns += step.rewards * active
+        # After an episode ends the env has already reset: its render is the next episode.
+        recording = recording and not step.done[0]
         if recording:
             video.append(pool.render_first())
-            recording = not step.done[0]
         for i in np.flatnonzero(step.done & active):
             finished.append(Episode(bool(step.terminated[i]), int(steps[i]), int(violations[i]),
                                     float(returns[i])))

@@ -113,9 +113,6 @@ class SequenceReplayBuffer:
         stored = np.minimum(self.written, self.capacity_per_env)
         return np.maximum(stored - sequence_length - (self.frame_stack - 1) + 1, 0)
 
-    def __len__(self) -> int:
-        return int(np.minimum(self.written, self.capacity_per_env).sum())
-
     def sample(
         self, batch_size: int, sequence_length: int, rng: np.random.Generator
     ) -> SequenceBatch:
