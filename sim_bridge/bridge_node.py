@@ -19,6 +19,7 @@ from __future__ import annotations
 import array
 import json
 import math
+import sys
 import time
 from collections.abc import Callable
 from typing import Any
@@ -356,7 +357,7 @@ def main(args: list[str] | None = None) -> None:
     try:
         node = SimBridge()
     except (ParameterException, ValueError) as error:
-        print(f"refusing to start: {error}")
+        print(f"refusing to start: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         raise SystemExit(1) from None
     try:
@@ -364,6 +365,9 @@ def main(args: list[str] | None = None) -> None:
             rclpy.spin_once(node, timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():  # else: a signal shut the context down under a callback
+            raise
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

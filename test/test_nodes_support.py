@@ -22,6 +22,12 @@ class RosHarness:
     """One test's ROS world: its own Context, one executor, spin loops bounded in time."""
 
     def __init__(self) -> None:
+        import torch
+
+        # One inference thread, as the executables run (common.run_node): two threads on
+        # two busy cores make every edit wait for the other thread, 10x slower loops.
+        self._torch_threads = torch.get_num_threads()
+        torch.set_num_threads(1)
         self.context = Context()
         rclpy.init(context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -63,6 +69,9 @@ class RosHarness:
             node.destroy_node()
         self.executor.shutdown()
         rclpy.shutdown(context=self.context)
+        import torch
+
+        torch.set_num_threads(self._torch_threads)
 
 
 def random_readings(

@@ -195,7 +195,7 @@ class SafetyEditor(Node):
 
     def process(self, proposal: Proposal, sensor_set: SensorSet | None) -> None:
         """Edit one proposal with one sensor set and publish the command (or zero)."""
-        causes = [cause for cause in self.evaluate(proposal.arrival)
+        causes = [cause for cause in self.evaluate(time.monotonic())
                   if cause.kind != "inference_error"]  # inference is retried each proposal
         if causes or sensor_set is None:
             self.publish_zero(proposal.stamp)
