@@ -105,3 +105,13 @@ def test_checkpoints_are_readable_by_others(tmp_path) -> None:
     path = tmp_path / "shared.safetensors"
     save_initial_checkpoint(path, "PointGoal1", seed=0)
     assert path.stat().st_mode & 0o777 == 0o644
+
+
+def test_unexpected_tensor_is_named(tmp_path) -> None:
+    path = tmp_path / "initial.safetensors"
+    save_initial_checkpoint(path, "PointGoal1", seed=0)
+    tensors, metadata = load_checkpoint(path)
+    tensors["se.extra"] = torch.zeros(1)
+    save_checkpoint(path, tensors, metadata)
+    with pytest.raises(CheckpointError, match=r"unexpected tensors se\.extra"):
+        ShieldPolicy.load(path)

@@ -88,6 +88,9 @@ class ShieldPolicy:
             for key, value in module.state_dict().items()
         }
         check_tensor_shapes(path, tensors, expected)
+        unexpected = sorted(set(tensors) - set(expected))
+        if unexpected:
+            raise CheckpointError(f"{path}: unexpected tensors {', '.join(unexpected)}")
         for name, module in modules.items():
             prefix = f"{name}."
             module.load_state_dict(
