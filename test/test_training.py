@@ -233,3 +233,28 @@ def test_critic_ensemble_members_are_independent_and_sliceable() -> None:
     assert critics.weights[0].grad[1:].abs().sum() == 0
     values = torch.tensor([[1.0], [2.0], [-3.0], [-1.0]])  # (u1, u2, c1, c2)
     assert min_over_replicas(values).flatten().tolist() == [1.0, -3.0]
+
+
+def test_replay_rebuilds_exactly_the_observations_the_policy_acted_on() -> None:
+    pool = EnvPool("PointGoal1", num_envs=2)
+    layout = pool.layout
+    replay = SequenceReplayBuffer(2, capacity=4000, frame_dim=layout.frame_dim,
+                                  frame_stack=layout.frame_stack)
+    observations = pool.reset(seed=5)
+    rng = np.random.default_rng(0)
+    acted_on, final = set(), set()
+    for _ in range(1010):  # crosses the 1000-step truncation
+        actions = rng.uniform(-1, 1, (2, 2)).astype(np.float32)
+        step = pool.step(actions)
+        replay.add(step.frames, actions, np.zeros((2, 2), np.float32), step.terminated,
+                   step.truncated, step.final_frames)
+        acted_on.update(row.tobytes() for row in observations)
+        final.update(step.next_observations[i].tobytes() for i in np.flatnonzero(step.done))
+        observations = step.observations
+    assert final  # at least one episode ended
+    batch = replay.sample(4096, 1, rng)
+    rebuilt = batch.observations[:, 0].numpy()
+    last = batch.step_types[:, 0].numpy() == LAST
+    assert last.any() and (~last).any()
+    assert all(row.tobytes() in acted_on for row in rebuilt[~last])
+    assert all(row.tobytes() in final for row in rebuilt[last])
