@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import rclpy
 import torch
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 from rclpy.executors import SingleThreadedExecutor
 
@@ -73,6 +74,9 @@ class EditorClient:
         }
         self.proposals = self.node.create_publisher(TwistStamped, "cmd_vel_proposal", 100)
         self.node.create_subscription(TwistStamped, "cmd_vel", self.on_command, 100)
+        self.edits = 0
+        """The editor's own count of edits (from /diagnostics): tells input from output drops."""
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 10)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self.sent: dict[int, float] = {}
@@ -85,6 +89,12 @@ class EditorClient:
         key = message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
         if key in self.sent and key not in self.latencies:  # not a fail-safe zero
             self.latencies[key] = received - self.sent[key]
+
+    def on_diagnostics(self, array: DiagnosticArray) -> None:
+        for status in array.status:
+            for value in status.values:
+                if value.key == "edits":
+                    self.edits = int(value.value)
 
     def publish_sensors(self) -> None:
         self.sensor_step += 1
@@ -120,7 +130,7 @@ class EditorClient:
             # editor's CPU.
             wake = min(next_sensors, next_proposal, end)
             self.executor.spin_once(timeout_sec=max(0.0, wake - time.perf_counter()))
-        drain = time.perf_counter() + 0.5
+        drain = time.perf_counter() + 1.0  # and a diagnostics period (0.5 s)
         while time.perf_counter() < drain:
             self.executor.spin_once(timeout_sec=0.01)
         keys = range(first, self.sequence + 1)
@@ -167,11 +177,12 @@ def main() -> None:
             client.warm_up()
             sustained = None
             for rate in args.rates:
+                edits_before = client.edits
                 sent, latencies = client.run(rate, args.seconds)
                 dropped = sent - len(latencies)
                 figures = percentiles_ms(latencies) if latencies else "no commands"
-                print(f"proposal -> cmd_vel at {rate:6.0f} Hz: {sent} sent, {dropped} dropped, "
-                      f"{figures}")
+                print(f"proposal -> cmd_vel at {rate:6.0f} Hz: {sent} sent, "
+                      f"{client.edits - edits_before} edited, {dropped} dropped, {figures}")
                 if dropped == 0:
                     sustained = rate
             print(f"highest proposal rate with none dropped: {sustained} Hz")
