@@ -226,34 +226,55 @@ def quaternion_to_matrix(quaternion: np.ndarray) -> np.ndarray:
     )
 
 
+def _sensor_value(readings: SensorReadings, name: str) -> np.ndarray | None:
+    if name == "caster_rotation":
+        if readings.caster_quaternion is None:
+            return None
+        return quaternion_to_matrix(readings.caster_quaternion)
+    return getattr(readings, name)
+
+
 def frame_from_readings(layout: ObservationLayout, readings: SensorReadings) -> np.ndarray:
-    """Assemble one float32 observation frame; raises ValueError on invalid input."""
-    parts: list[np.ndarray] = []
+    """Assemble one float32 observation frame; raises ValueError on invalid input.
+
+    This runs once per env step in training and once per sensor set on the robot, so it
+    fills one preallocated frame and checks all lidar groups in one pass.
+    """
+    frame = np.empty(layout.frame_dim, dtype=np.float32)
+    offset = 0
     for name, size in layout.sensors:
-        if name == "caster_rotation":
-            if readings.caster_quaternion is None:
-                raise ValueError("missing caster orientation")
-            value = quaternion_to_matrix(readings.caster_quaternion)
-        elif name == "caster_angular_velocity":
-            value = readings.caster_angular_velocity
-        else:
-            value = getattr(readings, name)
+        value = _sensor_value(readings, name)
         if value is None:
             raise ValueError(f"missing sensor {name}")
         value = np.asarray(value, dtype=np.float64).reshape(-1)
         if value.shape != (size,):
             raise ValueError(f"sensor {name}: expected {size} values, got {value.shape[0]}")
-        if not np.isfinite(value).all():
-            raise ValueError(f"sensor {name}: non-finite value")
-        parts.append(value.astype(np.float32))
-    for group in layout.groups:
-        if group not in readings.ranges:
+        frame[offset : offset + size] = value
+        offset += size
+    if not np.isfinite(frame[:offset]).all():
+        offset = 0
+        for name, size in layout.sensors:
+            if not np.isfinite(frame[offset : offset + size]).all():
+                raise ValueError(f"sensor {name}: non-finite value")
+            offset += size
+    lidar = frame[offset:].reshape(len(layout.groups), layout.rays)
+    for row, group in enumerate(layout.groups):
+        ranges = readings.ranges.get(group)
+        if ranges is None:
             raise ValueError(f"missing lidar group {group}")
-        try:
-            parts.append(lidar_from_ranges(readings.ranges[group], layout.rays))
-        except ValueError as error:
-            raise ValueError(f"lidar {group}: {error}") from None
-    return np.concatenate(parts)
+        if len(ranges) != layout.rays:
+            raise ValueError(f"lidar {group}: expected {layout.rays} rays, got {len(ranges)}")
+        lidar[row] = ranges
+    if np.isnan(lidar).any() or (lidar < 0).any():
+        for group in layout.groups:
+            try:
+                lidar_from_ranges(readings.ranges[group], layout.rays)
+            except ValueError as error:
+                raise ValueError(f"lidar {group}: {error}") from None
+    # REP 117: -inf (too close) is distance 0; exp(-(+inf)) = 0 is "no return".
+    lidar[lidar == -np.inf] = 0.0
+    np.exp(-lidar, out=lidar)
+    return frame
 
 
 class FrameStack:

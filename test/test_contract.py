@@ -82,3 +82,43 @@ def test_caster_quaternion_becomes_rotation_matrix() -> None:
         [[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]],
         atol=1e-12,
     )
+
+
+def readings_for(layout: contract.ObservationLayout) -> contract.SensorReadings:
+    ranges = {group: np.full(layout.rays, np.inf, dtype=np.float32) for group in layout.groups}
+    return contract.SensorReadings(
+        accelerometer=np.array([0.1, 0.2, 9.8]), velocimeter=np.zeros(3), gyro=np.zeros(3),
+        magnetometer=np.array([0.5, 0.0, -0.5]), ranges=ranges,
+    )
+
+
+def test_frame_from_readings_places_sensors_then_groups() -> None:
+    layout = contract.layout_for_task("PointGoal1")
+    readings = readings_for(layout)
+    readings.ranges["hazards"][5] = 2.0
+    readings.ranges["vases"][0] = -np.inf
+    frame = contract.frame_from_readings(layout, readings)
+    assert frame.dtype == np.float32 and frame.shape == (204,)
+    np.testing.assert_array_equal(frame[:3], np.float32([0.1, 0.2, 9.8]))
+    hazards = frame[layout.group_slice("hazards")]
+    assert hazards[5] == np.exp(np.float32(-2.0)) and hazards.sum() == hazards[5]
+    assert frame[layout.group_slice("vases")][0] == 1.0
+    assert frame[layout.group_slice("goal")].sum() == 0.0
+
+
+@pytest.mark.parametrize(
+    ("corrupt", "message"),
+    [
+        (lambda r: r.ranges["goal"].__setitem__(3, np.nan), "lidar goal: NaN"),
+        (lambda r: r.ranges.update(vases=r.ranges["vases"][:60]), "lidar vases: expected 64"),
+        (lambda r: r.ranges.pop("hazards"), "missing lidar group hazards"),
+        (lambda r: setattr(r, "gyro", np.array([0.0, np.inf, 0.0])), "sensor gyro: non-finite"),
+        (lambda r: setattr(r, "velocimeter", np.zeros(2)), "sensor velocimeter: expected 3"),
+    ],
+)
+def test_frame_from_readings_names_what_is_invalid(corrupt, message: str) -> None:
+    layout = contract.layout_for_task("PointGoal1")
+    readings = readings_for(layout)
+    corrupt(readings)
+    with pytest.raises(ValueError, match=message):
+        contract.frame_from_readings(layout, readings)
