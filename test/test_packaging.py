@@ -11,8 +11,13 @@ from pathlib import Path
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import TwistStamped
+from rclpy.parameter import Parameter, parameter_dict_from_yaml_file
 from test_nodes_support import RosHarness, random_checkpoint
+
+from seditor_ros.nodes.safety_editor import SafetyEditor
+from seditor_ros.nodes.utility_maker import UtilityMaker
+from sim_bridge.bridge_node import SimBridge
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 EXECUTABLES = ("safety_editor", "utility_maker", "sim_bridge")
@@ -67,15 +72,16 @@ def test_the_installed_safety_editor_starts_with_ros_args_and_publishes(
     env = {**os.environ, "AMENT_PREFIX_PATH": str(prefix), "PYTHONPATH": str(site_packages)}
     ros = RosHarness()
     helper = ros.helper_node()
-    commands: list[Twist] = []
+    commands: list[TwistStamped] = []  # config/safety_editor.yaml sets stamped: true
     statuses: list[str] = []
-    helper.create_subscription(Twist, "/shield/cmd_vel", commands.append, 10)
+    helper.create_subscription(TwistStamped, "cmd_vel", commands.append, 10)
     helper.create_subscription(
         DiagnosticArray, "/diagnostics",
         lambda array: statuses.extend(status.message for status in array.status), 10,
     )
+    params_file = prefix / "share/seditor_ros/config/safety_editor.yaml"
     process = subprocess.Popen(
-        [str(executable), "--ros-args", "-r", "__ns:=/shield",
+        [str(executable), "--ros-args", "--params-file", str(params_file),
          "-p", f"checkpoint:={checkpoint}", "-p", "failsafe_rate:=10.0"],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )
@@ -83,7 +89,7 @@ def test_the_installed_safety_editor_starts_with_ros_args_and_publishes(
         # No sensors and no proposals yet: it must be stopping the robot and saying why.
         assert ros.spin_until(lambda: len(commands) >= 2, 60.0), "no cmd_vel from the executable"
         assert ros.spin_until(lambda: any("no message yet" in s for s in statuses), 10.0)
-        assert all(c.linear.x == 0.0 and c.angular.z == 0.0 for c in commands)
+        assert all(c.twist.linear.x == 0.0 and c.twist.angular.z == 0.0 for c in commands)
         assert process.poll() is None
     finally:
         process.terminate()
@@ -95,3 +101,26 @@ def test_the_installed_safety_editor_starts_with_ros_args_and_publishes(
         ros.close()
     assert process.returncode in (0, -15), output
     assert f"editing PointGoal1 commands with {checkpoint}" in output, output
+
+
+@pytest.mark.parametrize("node_class", [SafetyEditor, UtilityMaker, SimBridge])
+def test_each_installed_config_file_sets_valid_parameters(prefix: Path, tmp_path, node_class):
+    """Every value in config/<node>.yaml has the declared type and passes validation."""
+    name = {SafetyEditor: "safety_editor", UtilityMaker: "utility_maker", SimBridge: "sim_bridge"}[
+        node_class
+    ]
+    values = parameter_dict_from_yaml_file(
+        str(prefix / f"share/seditor_ros/config/{name}.yaml"), target_nodes=[name]
+    )
+    overrides = [
+        Parameter.from_parameter_msg(value) for key, value in values.items() if key != "checkpoint"
+    ]
+    if node_class is not SimBridge:
+        overrides.append(Parameter("checkpoint", value=str(random_checkpoint(tmp_path))))
+    ros = RosHarness()
+    try:
+        node = ros.add(node_class(context=ros.context, parameter_overrides=overrides))
+        for parameter in overrides:
+            assert node.get_parameter(parameter.name).value == parameter.value
+    finally:
+        ros.close()
