@@ -64,6 +64,13 @@ class TrainConfig:
     """FOCOPS temperature ν of the KL term."""
     focops_trust_region: float = 0.02
     """FOCOPS: states whose KL(new‖old) exceeds this get no policy gradient."""
+    # --- drop-in training (not in the paper)
+    planner_proposal_fraction: float = 0.0
+    """SEditor only: share of proposals taken from the scripted goal-seeking planner
+    (seditor_ros.planner) instead of UM — that share of the training envs executes the
+    planner's proposals through SE, and that share of SE's training proposals is the
+    planner's. 0 is the paper; > 0 trains the editor to shield a source it was not
+    trained with."""
     # --- bookkeeping (not in table 6)
     eval_interval: int = 100_000
     """Env steps between deterministic evaluations."""
@@ -94,9 +101,14 @@ PAPER_ON_POLICY = {
 
 CPU_DEVIATIONS: dict[str, tuple[Any, str]] = {
     "batch_size": (
-        128,
-        "1024 sequences x 8 steps cost ~2 s per update on one CPU core; 128 keeps 1 M "
-        "SEditor steps near 20 min (8x fewer samples per update than the paper)",
+        32,
+        "1024 sequences x 8 steps cost ~2 s per update on one CPU core; on two cores more, "
+        "smaller updates learn far more per wall-clock minute than few large ones",
+    ),
+    "updates_per_iteration": (
+        4,
+        "with batch 32, 4 updates per 160 env steps (25,000 per 1 M steps) keep 1 M SEditor "
+        "steps under 30 min; table 6's 1 update of 1024 learns almost nothing in that time",
     ),
     "bfloat16": (
         True,

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import collections
 import csv
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -27,6 +28,7 @@ from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
 from seditor_ros import contract
+from seditor_ros.planner import goal_seeking_action
 from seditor_ros.policy.checkpoint import policy_metadata, save_checkpoint
 from seditor_ros.training.algorithms import Algorithm, Rollout, make_algorithm
 from seditor_ros.training.config import TrainConfig
@@ -99,7 +101,10 @@ class Trainer:
         torch.set_num_threads(config.torch_threads)  # process-wide; 1 is fastest on 2 cores
         torch.manual_seed(seed)
         self.rng = np.random.default_rng(seed)
-        self.algorithm: Algorithm = make_algorithm(algorithm_name, self.layout.stacked_dim, config)
+        self.algorithm: Algorithm = make_algorithm(
+            algorithm_name, self.layout.stacked_dim, config,
+            planner=functools.partial(goal_seeking_action, self.layout),
+        )
         self.normalizer = RewardNormalizer(2, clip=config.reward_clip)
         self.counters = Counters(refill_until=config.initial_random_steps)
         self.stats = RecentStats()

@@ -5,7 +5,9 @@ outputs Δa, the executed action is h(â, Δa) = clip(â + 2Δa). Variants: `sed
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 
+import numpy as np
 import torch
 
 from seditor_ros.policy.networks import ACTION_DIM, BetaPolicy, edit_action
@@ -37,9 +39,17 @@ def hinge_distance(q_proposal: torch.Tensor, q_action: torch.Tensor) -> torch.Te
 class SEditor(Algorithm):
     on_policy = False
 
-    def __init__(self, name: str, observation_dim: int, config: TrainConfig) -> None:
+    def __init__(
+        self,
+        name: str,
+        observation_dim: int,
+        config: TrainConfig,
+        planner: Callable[[np.ndarray], np.ndarray] | None = None,
+    ) -> None:
         self.name = name
         self.config = config
+        self.planner = planner
+        """Scripted proposal source mixed in with config.planner_proposal_fraction."""
         self.overwrite = name == "seditor-overwrite"
         self.l2_distance = name == "seditor-l2"
         self.um = BetaPolicy(observation_dim)
@@ -76,13 +86,30 @@ class SEditor(Algorithm):
         delta, delta_log_prob = self.se.sample(torch.cat([observations, proposal], -1))
         return self.edit(proposal, delta), proposal, proposal_log_prob, delta_log_prob
 
+    def with_planner_proposals(
+        self, observations: torch.Tensor, proposals: torch.Tensor, rows: torch.Tensor
+    ) -> torch.Tensor:
+        """The proposals with those of `rows` (a bool mask) replaced by the planner's."""
+        if self.planner is None or not bool(rows.any()):
+            return proposals
+        proposals = proposals.clone()
+        proposals[rows] = torch.from_numpy(self.planner(observations[rows].numpy()))
+        return proposals
+
     @torch.no_grad()
     def act(self, observations: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
         if deterministic:
             proposal = self.um.deterministic(observations)
             delta = self.se.deterministic(torch.cat([observations, proposal], -1))
             return self.edit(proposal, delta)
-        return self.sample_actions(observations)[0]
+        # Training rollouts: the first envs take the planner's proposals, edited by SE, so
+        # the replay holds the states such a proposal source drives the robot into.
+        proposal, _ = self.um.sample(observations)
+        planner_envs = round(self.config.planner_proposal_fraction * len(observations))
+        rows = torch.arange(len(observations)) < planner_envs
+        proposal = self.with_planner_proposals(observations, proposal, rows)
+        delta, _ = self.se.sample(torch.cat([observations, proposal], -1))
+        return self.edit(proposal, delta)
 
     def update(
         self, batch: SequenceBatch, rollout_constraint_rewards: torch.Tensor | None
@@ -127,7 +154,9 @@ class SEditor(Algorithm):
 
         # SE: maximise w_u·(-d(a, â)) + w_c·Q_c(s, a), (w_u, w_c) = (1, λ)/(1 + λ), with â
         # from the frozen UM (this iteration's proposals, detached), plus its entropy term.
-        proposal = proposal.detach()
+        # A share of the proposals may come from the scripted planner instead (drop-in).
+        planner_rows = torch.rand(len(states)) < config.planner_proposal_fraction
+        proposal = self.with_planner_proposals(states, proposal.detach(), planner_rows)
         with frozen(self.critics):
             delta, delta_log_prob = self.se.sample(torch.cat([states, proposal], -1))
             edited = self.edit(proposal, delta)
