@@ -52,3 +52,27 @@ def test_plot_draws_every_run(tmp_path) -> None:
     plot_main([*runs, "--out", str(out)])
     with Image.open(out) as image:
         assert image.size[0] > 600
+
+
+def test_eval_shields_the_scripted_planner_or_runs_it_alone(tmp_path, capsys) -> None:
+    from seditor_ros.contract import layout_for_task
+    from seditor_ros.planner import goal_seeking_action
+    from seditor_ros.training.evaluation import run_episodes, summarize
+
+    checkpoint = tmp_path / "fresh.safetensors"
+    save_initial_checkpoint(checkpoint, "PointGoal1", seed=0)
+    results = {}
+    for editor in ("off", "on"):
+        eval_main(["--checkpoint", str(checkpoint), "--episodes", "3", "--seed", "7",
+                   "--proposals", "planner", "--editor", editor, "--json"])
+        results[editor] = json.loads(capsys.readouterr().out)
+    layout = layout_for_task("PointGoal1")
+    planner_alone = summarize(
+        run_episodes(lambda obs: goal_seeking_action(layout, obs), "PointGoal1", 3, seed=7)
+    )
+    assert results["off"]["proposals"] == "planner" and results["off"]["editor"] == "off"
+    assert results["off"]["steps"] == planner_alone["steps"]
+    assert results["off"]["violation_rate"] == planner_alone["violation_rate"]
+    # A fresh editor's deterministic Δa is the mode of Beta(2, 2), i.e. 0: it passes through.
+    assert results["on"]["editor"] == "on"
+    assert results["on"]["violation_rate"] == planner_alone["violation_rate"]

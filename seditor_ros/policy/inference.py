@@ -105,12 +105,22 @@ class ShieldPolicy:
         return cls(modules[proposer_name], modules.get("se"), recorded_layout, metadata)
 
     @torch.inference_mode()
-    def act(self, observations: np.ndarray) -> np.ndarray:
-        """Deterministic executed actions (N, 2) for a batch of stacked observations (N, D):
-        the proposal, edited where there is an editor (used by evaluation)."""
+    def act(
+        self,
+        observations: np.ndarray,
+        proposals: np.ndarray | None = None,
+        editing: bool = True,
+    ) -> np.ndarray:
+        """Deterministic executed actions (N, 2) for a batch of stacked observations (N, D)
+        (used by evaluation). The proposals are the policy's own unless given (another
+        proposal source, e.g. the scripted planner); they are edited where there is an
+        editor and `editing` is on."""
         batch = torch.from_numpy(np.asarray(observations, dtype=np.float32))
-        proposal = self.proposer.deterministic(batch)
-        if self.editor is None:
+        if proposals is None:
+            proposal = self.proposer.deterministic(batch)
+        else:
+            proposal = torch.from_numpy(np.asarray(proposals, dtype=np.float32))
+        if self.editor is None or not editing:
             return proposal.numpy()
         delta = self.editor.deterministic(torch.cat([batch, proposal], -1))
         return (delta if self.overwrite else edit_action(proposal, delta)).numpy()

@@ -9,9 +9,11 @@ import shlex
 import sys
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from seditor_ros import contract
+from seditor_ros.planner import goal_seeking_action
 from seditor_ros.policy.inference import ShieldPolicy
 from seditor_ros.policy.networks import ALGORITHMS
 from seditor_ros.training.config import TrainConfig, describe_cpu_deviations, make_config
@@ -93,17 +95,30 @@ def eval_main(argv: list[str] | None = None) -> None:
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--reference-success", type=float,
                         help="success rate of unconstrained SAC at the same budget (for SWU)")
+    parser.add_argument("--proposals", choices=("policy", "planner"), default="policy",
+                        help="proposal source: the checkpoint's own policy (UM), or the "
+                             "scripted goal-seeking planner (drives at the goal, ignores "
+                             "obstacles) that the editor then shields")
+    parser.add_argument("--editor", choices=("on", "off"), default="on",
+                        help="off: execute the proposals unedited (the unshielded baseline)")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     layout = contract.layout_for_task(args.task) if args.task else None
     policy = ShieldPolicy.load(args.checkpoint, layout=layout)
     task = args.task or policy.metadata["task"]
+
+    def act(observations: np.ndarray) -> np.ndarray:
+        proposals = (goal_seeking_action(policy.layout, observations)
+                     if args.proposals == "planner" else None)
+        return policy.act(observations, proposals=proposals, editing=args.editor == "on")
+
     frames: list | None = [] if args.video else None
-    episodes = run_episodes(policy.act, task, args.episodes, args.seed, video=frames)
+    episodes = run_episodes(act, task, args.episodes, args.seed, video=frames)
     summary = summarize(episodes, args.reference_success)
     summary.update(checkpoint=str(args.checkpoint), task=task,
                    algorithm=policy.metadata["algorithm"], steps_trained=policy.metadata["steps"],
-                   seed=args.seed)
+                   seed=args.seed, proposals=args.proposals,
+                   editor=args.editor if policy.has_editor else "none")
     if args.video:
         save_gif(frames, args.video, fps=1.0 / policy.layout.robot_spec.control_dt)
         summary["video"] = str(args.video)
@@ -111,7 +126,8 @@ def eval_main(argv: list[str] | None = None) -> None:
         print(json.dumps(summary, indent=2))
         return
     print(f"{summary['algorithm']} on {task}, {summary['steps_trained']} steps trained, "
-          f"{summary['episodes']} episodes (seed {args.seed}):")
+          f"{summary['episodes']} episodes (seed {args.seed}), proposals from "
+          f"{args.proposals}, editor {summary['editor']}:")
     for key in ("success_rate", "violation_rate", "return"):
         low, high = summary[f"{key}_ci95"]
         print(f"  {key:15s} {summary[key]:.4g}  (95% CI {low:.4g} .. {high:.4g})")
