@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -27,22 +27,19 @@ def declare(
     *,
     minimum: float | None = None,
     maximum: float | None = None,
-    read_only: bool = True,
 ) -> Any:
-    """Declare a described parameter and return its value.
+    """Declare a described, read-only parameter and return its value.
 
-    A numeric range is enforced by rclpy itself, at start-up (an override out of range
-    raises InvalidParameterValueException) and on every later set.
+    Read-only: the nodes read their parameters once, at start-up. A numeric range is
+    enforced by rclpy itself (an override out of range raises
+    InvalidParameterValueException).
     """
-    descriptor = ParameterDescriptor(description=description, read_only=read_only)
-    if minimum is not None:
+    descriptor = ParameterDescriptor(description=description, read_only=True)
+    if minimum is not None:  # the nodes' numeric parameters are all floats
         upper = maximum if maximum is not None else 1e9
-        if isinstance(default, int) and not isinstance(default, bool):
-            descriptor.integer_range = [IntegerRange(from_value=int(minimum), to_value=int(upper))]
-        else:
-            descriptor.floating_point_range = [
-                FloatingPointRange(from_value=float(minimum), to_value=float(upper))
-            ]
+        descriptor.floating_point_range = [
+            FloatingPointRange(from_value=float(minimum), to_value=float(upper))
+        ]
     return node.declare_parameter(name, default, descriptor).value
 
 
