@@ -313,10 +313,8 @@ class SimBridge(Node):
             return
         if self.finished:
             return
-        if isinstance(message, TwistStamped):
-            if message.header.stamp != self.stamp or self.answered:
-                return  # not an answer to the latest sensor set
-            self.answered = True
+        if isinstance(message, TwistStamped) and message.header.stamp != self.stamp:
+            return  # not an answer to the latest sensor set (a second answer: stamp moved on)
         self.step(action)
 
     def on_control_tick(self) -> None:
@@ -337,7 +335,6 @@ class SimBridge(Node):
 
     def publish_sensors(self) -> None:
         self.stamp = ns_to_stamp(self.episode_steps * self.control_dt_ns)
-        self.answered = False
         self.last_messages = sensor_messages(
             self.layout, self.env.readings(), self.env.robot_pose(), self.stamp
         )
