@@ -301,3 +301,20 @@ def test_the_executable_exits_nonzero_with_the_mismatch(tmp_path) -> None:
     assert result.returncode == 1
     assert "refusing to start" in result.stderr
     assert "robot: checkpoint has 'car', expected 'point'" in result.stderr
+
+
+def test_qos_and_parameter_descriptions(ros, checkpoint) -> None:
+    """Sensors best effort in, cmd_vel reliable depth 1 out; every parameter described."""
+    from rclpy.qos import ReliabilityPolicy
+
+    editor = ros.add(SafetyEditor(**ros.kwargs(checkpoint=str(checkpoint))))
+    (publisher,) = editor.get_publishers_info_by_topic("/cmd_vel")
+    assert publisher.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+    assert editor.cmd_publisher.qos_profile.depth == 1  # depth is not in the graph info
+    for topic in ("/scan/hazards", "/imu", "/odom", "/magnetic_field"):
+        (subscription,) = editor.get_subscriptions_info_by_topic(topic)
+        assert subscription.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+    names = [name for name in editor.get_parameters_by_prefix("") if name != "use_sim_time"]
+    assert len(names) >= 10
+    for descriptor in editor.describe_parameters(names):
+        assert descriptor.description and descriptor.read_only, descriptor.name
