@@ -96,12 +96,12 @@ class SensorSetAssembler:
             while len(self._pending) > self.max_pending:
                 self._pending.popitem(last=False)
             return None
-        # Complete: older incomplete sets lost a message and can never complete now.
-        while True:
-            oldest_stamp, oldest_parts = self._pending.popitem(last=False)
-            if oldest_stamp == stamp_ns:
-                break
-        merged = {key: value for part in oldest_parts.values() for key, value in part.items()}
+        # Complete. Sets started before it lost a message (each topic arrives in order),
+        # so they can never complete now.
+        while next(iter(self._pending)) != stamp_ns:
+            self._pending.popitem(last=False)
+        del self._pending[stamp_ns]
+        merged = {key: value for part in parts.values() for key, value in part.items()}
         try:
             readings = conversions.readings_from_fields(self.layout.groups, merged)
             frame = contract.frame_from_readings(self.layout, readings)
