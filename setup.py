@@ -28,6 +28,7 @@ setup(
             "sim_bridge = sim_bridge.bridge_node:main",
             "utility_maker = seditor_ros.nodes.utility_maker:main",
             "safety_editor = seditor_ros.nodes.safety_editor:main",
+            "goal_planner = seditor_ros.nodes.goal_planner:main",
             "seditor-train = seditor_ros.training.cli:train_main",
             "seditor-eval = seditor_ros.training.cli:eval_main",
             "seditor-plot = seditor_ros.training.cli:plot_main",
