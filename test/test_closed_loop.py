@@ -39,7 +39,8 @@ def test_editor_observation_equals_the_env_stack_over_200_steps(ros, tmp_path) -
     bridge = ros.add(SimBridge(**ros.kwargs(task=TASK, seed=SEED)))
     # The editor only observes here: its (fail-safe) output must not step the bridge.
     editor = ros.add(SafetyEditor(
-        **ros.kwargs(checkpoint=str(checkpoint)), cli_args=["--ros-args", "-r", "cmd_vel:=unused"]
+        **ros.kwargs(checkpoint=str(checkpoint), sensor_sync="stamp"),
+        cli_args=["--ros-args", "-r", "cmd_vel:=unused"],
     ))
     command = ros.helper_node().create_publisher(Twist, "cmd_vel", 10)
     env = SafetyGymEnv(TASK)
@@ -70,7 +71,7 @@ def test_editor_observation_equals_the_env_stack_over_200_steps(ros, tmp_path) -
 
 def test_closed_loop_over_dds_equals_the_policy_run_in_the_env(ros, tmp_path) -> None:
     checkpoint = random_checkpoint(tmp_path, TASK, seed=1)
-    node_parameters = {"task": TASK, "checkpoint": str(checkpoint)}
+    node_parameters = {"task": TASK, "checkpoint": str(checkpoint), "sensor_sync": "stamp"}
     ros.add(SimBridge(**ros.kwargs(task=TASK, seed=SEED, stamped=True, max_episodes=2)))
     ros.add(UtilityMaker(**ros.kwargs(**node_parameters, stamped=True)))
     ros.add(SafetyEditor(**ros.kwargs(

@@ -104,7 +104,8 @@ def test_each_stamped_proposal_is_edited_with_its_own_sensor_set(ros, checkpoint
     """The edit equals ShieldPolicy.edit on contract.FrameStack of contract frames, even when
     the proposal arrives before the sensors of its stamp (DDS orders no two topics)."""
     editor = ros.add(SafetyEditor(**ros.kwargs(
-        checkpoint=str(checkpoint), proposal_stamped=True, sync_proposals=True, stamped=True,
+        checkpoint=str(checkpoint), sensor_sync="stamp", proposal_stamped=True,
+        sync_proposals=True, stamped=True,
     )))
     helper = ros.helper_node()
     source = SensorSource(helper, LAYOUT)
@@ -161,10 +162,11 @@ def test_each_stamped_proposal_is_edited_with_its_own_sensor_set(ros, checkpoint
          "invalid sensor input"),
     ],
 )
+@pytest.mark.parametrize("sensor_sync", ["stamp", "latest"])
 def test_fault_stops_the_robot_names_the_cause_and_recovers(
-    ros, checkpoint, fault: str, cause: str, level: bytes, logged_as: str
+    ros, checkpoint, fault: str, cause: str, level: bytes, logged_as: str, sensor_sync: str
 ) -> None:
-    loop = EditorLoop(ros, checkpoint)
+    loop = EditorLoop(ros, checkpoint, sensor_sync=sensor_sync)
     faulty = {
         "missing_sensor": {"skip": ("scan/vases",)},
         "stale_sensor": {"skip": ("imu",)},
@@ -288,6 +290,15 @@ def test_invalid_parameters_are_refused(ros, checkpoint) -> None:
         SafetyEditor(**ros.kwargs(checkpoint=str(checkpoint), task="PointGoal7"))
     with pytest.raises(ValueError, match="sync_proposals needs proposal_stamped"):
         SafetyEditor(**ros.kwargs(checkpoint=str(checkpoint), sync_proposals=True))
+    with pytest.raises(ValueError, match="sync_proposals needs sensor_sync: stamp"):
+        SafetyEditor(**ros.kwargs(
+            checkpoint=str(checkpoint), sync_proposals=True, proposal_stamped=True,
+            sensor_sync="latest",
+        ))
+    with pytest.raises(ValueError, match="sensor_sync must be stamp or latest, got 'exact'"):
+        SafetyEditor(**ros.kwargs(checkpoint=str(checkpoint), sensor_sync="exact"))
+    with pytest.raises(InvalidParameterValueException, match="control_rate"):
+        SafetyEditor(**ros.kwargs(checkpoint=str(checkpoint), control_rate=-5.0))
 
 
 def test_the_executable_exits_nonzero_with_the_mismatch(tmp_path) -> None:

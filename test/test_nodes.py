@@ -9,7 +9,12 @@ from test_nodes_support import RosHarness, SensorSource, random_checkpoint, rand
 
 from seditor_ros import contract
 from seditor_ros.nodes import conversions
-from seditor_ros.nodes.sensor_inputs import SensorSetAssembler, SensorSetError, sensor_topics
+from seditor_ros.nodes.sensor_inputs import (
+    LatestSensorSampler,
+    SensorSetAssembler,
+    SensorSetError,
+    sensor_topics,
+)
 from seditor_ros.nodes.utility_maker import UtilityMaker
 from seditor_ros.policy.inference import ShieldPolicy
 from sim_bridge.bridge_node import ns_to_stamp, sensor_messages
@@ -115,11 +120,72 @@ def test_an_invalid_set_is_refused_with_the_contract_message() -> None:
             assembler.add(name, 5, fields[name], now=0.0)
 
 
+def _frame_of(parts: dict[str, dict[str, np.ndarray]]) -> np.ndarray:
+    merged = {key: value for part in parts.values() for key, value in part.items()}
+    return contract.frame_from_readings(
+        LAYOUT, conversions.readings_from_fields(LAYOUT.groups, merged)
+    )
+
+
+def test_latest_sync_holds_the_newest_message_of_each_topic_and_stacks_once_per_tick() -> None:
+    """Stamps never match (each topic its own clock), rates differ: every sample() is one
+    frame of the newest messages, however many arrived in between."""
+    sampler = LatestSensorSampler(LAYOUT, TOPICS, timeout=0.25)
+    rng = np.random.default_rng(6)
+    held = _fields(random_readings(LAYOUT, rng))
+    assert sampler.sample(now=0.0) is None  # nothing yet
+    results = [
+        sampler.add(name, 1000 + 7 * index, held[name], now=0.0)
+        for index, name in enumerate(TOPICS)
+    ]
+    first = results[-1]  # the moment every topic is there, a set at once: a new stack
+    assert all(result is None for result in results[:-1])
+    stack = contract.FrameStack()
+    assert first.new_episode and np.array_equal(first.observation, stack.reset(_frame_of(held)))
+    assert first.stamp_ns == 1000 + 7 * (len(TOPICS) - 1)  # the stamp that arrived last
+    for tick in range(1, 4):
+        for burst in range(3):  # IMU faster than the control rate, lidar slower
+            fields = _fields(random_readings(LAYOUT, rng))
+            held["imu"] = fields["imu"]
+            stamp = 2000 + 10 * (3 * tick + burst)
+            assert sampler.add("imu", stamp, fields["imu"], now=0.01) is None
+        sensor_set = sampler.sample(now=0.02 * tick)
+        assert not sensor_set.new_episode
+        np.testing.assert_array_equal(sensor_set.observation, stack.push(_frame_of(held)))
+    held_frame = sampler.sample(now=0.1)  # no new message: the same frame again (held)
+    np.testing.assert_array_equal(held_frame.observation, stack.push(_frame_of(held)))
+
+
+def test_latest_sync_restarts_the_stack_after_a_gap_or_when_time_goes_back() -> None:
+    sampler = LatestSensorSampler(LAYOUT, TOPICS, timeout=0.25)
+    fields = _fields(random_readings(LAYOUT, np.random.default_rng(7)))
+    for name in TOPICS:
+        sampler.add(name, 100, fields[name], now=0.0)
+    assert not sampler.sample(now=0.1).new_episode
+    assert sampler.sample(now=0.3) is None  # every topic stale: no frame
+    assert sampler.missing_and_stale(0.3, 0.25) == ([], TOPICS)
+    results = [sampler.add(name, 200, fields[name], now=0.3) for name in TOPICS]
+    assert results[-1].new_episode  # fresh again: resumes at once, on a new stack
+    assert not sampler.sample(now=0.32).new_episode
+    assert sampler.add("imu", 0, fields["imu"], now=0.33) is None  # a sim reset: at the tick
+    restarted = sampler.sample(now=0.34)
+    assert restarted.new_episode and restarted.stamp_ns == 0
+    bad = {"scan/goal": np.full(63, np.inf, dtype=np.float32)}
+    sampler.add("scan/goal", 20, bad, now=0.35)
+    with pytest.raises(SensorSetError, match="lidar goal: expected 64 rays, got 63"):
+        sampler.sample(now=0.36)
+    with pytest.raises(SensorSetError):  # while restarting, each message tries at once
+        sampler.add("imu", 20, fields["imu"], now=0.37)
+    assert sampler.add("scan/goal", 40, fields["scan/goal"], now=0.38).new_episode
+
+
 def test_utility_maker_proposes_once_per_set_stamped_with_it(tmp_path) -> None:
     ros = RosHarness()
     try:
         checkpoint = random_checkpoint(tmp_path)
-        ros.add(UtilityMaker(**ros.kwargs(checkpoint=str(checkpoint), stamped=True)))
+        ros.add(UtilityMaker(
+            **ros.kwargs(checkpoint=str(checkpoint), stamped=True, sensor_sync="stamp")
+        ))
         helper = ros.helper_node()
         source = SensorSource(helper, LAYOUT)
         proposals: list[TwistStamped] = []

@@ -1,7 +1,9 @@
 """safety_editor: sensors + cmd_vel_proposal -> SE policy -> cmd_vel, failing safe to zero.
 
-For each proposal â the node takes the stacked observation of the sensor set (assembled
-by the contract's code, as in training), runs the deterministic safety editor and
+For each proposal â the node takes the stacked observation of the latest sensor set, or
+of the set with the proposal's stamp (`sync_proposals`, lockstep), assembled by the
+contract's code as in training (sets: see sensor_inputs, `sensor_sync`), runs the
+deterministic safety editor and
 publishes a = clip(â + 2Δa) as a velocity command. A steady-clock timer publishes zero
 velocity whenever an input is missing, stale or invalid or inference fails; each cause is
 logged once per episode of failure and reported on /diagnostics.
@@ -23,7 +25,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
 
 from seditor_ros.nodes import common, conversions
-from seditor_ros.nodes.sensor_inputs import SensorInputs, SensorSet
+from seditor_ros.nodes.sensor_inputs import SensorInputs, SensorSet, declare_sensor_settings
 from seditor_ros.policy.inference import ShieldPolicy
 
 PENDING_LIMIT = 8
@@ -64,10 +66,8 @@ class SafetyEditor(Node):
             ),
             task,
         )
-        self.sensor_timeout = common.declare(
-            self, "sensor_timeout", 0.25, "Seconds after which a sensor topic counts as stale",
-            minimum=1e-3,
-        )
+        sensor_settings = declare_sensor_settings(self, self.layout)
+        self.sensor_timeout = sensor_settings.timeout
         self.proposal_timeout = common.declare(
             self, "proposal_timeout", 0.25, "Seconds after which the proposal counts as stale",
             minimum=1e-3,
@@ -92,19 +92,23 @@ class SafetyEditor(Node):
         self.sync_proposals = common.declare(
             self, "sync_proposals", False,
             "Edit a TwistStamped proposal with the sensor set of the same stamp, waiting for it "
-            "(lockstep with utility_maker); false: with the latest complete sensor set",
+            "(lockstep with utility_maker); false: with the latest sensor set",
         )
         self.frame_id = common.declare(
             self, "frame_id", "base_link", "header.frame_id of TwistStamped commands"
         )
         if self.sync_proposals and not proposal_stamped:
             raise ValueError("sync_proposals needs proposal_stamped: true (Twist has no stamp)")
+        if self.sync_proposals and sensor_settings.sync != "stamp":
+            raise ValueError("sync_proposals needs sensor_sync: stamp (sets of one stamp)")
 
         # Refuses a missing, corrupt or mismatched checkpoint, naming the mismatch.
         self.policy = ShieldPolicy.load(path, layout=self.layout, require_editor=True)
         self.get_logger().info(f"editing {task} commands with {path}")
 
-        self.sensors = SensorInputs(self, self.layout, self.on_sensor_set, self.on_invalid_sensors)
+        self.sensors = SensorInputs(
+            self, self.layout, sensor_settings, self.on_sensor_set, self.on_invalid_sensors
+        )
         self.create_subscription(
             TwistStamped if proposal_stamped else Twist, "cmd_vel_proposal", self.on_proposal, 10
         )
@@ -250,9 +254,11 @@ class SafetyEditor(Node):
             ))
         last_set = self.sensors.assembler.last_set_time
         if not (missing or stale) and (last_set is None or now - last_set > self.sensor_timeout):
+            by_stamp = self.sensors.settings.sync == "stamp"
+            matching = " (one stamp on every topic)" if by_stamp else ""
             causes.append(Cause(
                 "sensor_set_incomplete", STALE,
-                f"no complete sensor set (one stamp on every topic) in {self.sensor_timeout:g} s",
+                f"no complete sensor set{matching} in {self.sensor_timeout:g} s",
             ))
         if self.invalid_sensors is not None:
             causes.append(

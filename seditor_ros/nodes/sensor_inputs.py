@@ -1,12 +1,20 @@
-"""Sensor topics -> stacked observations, shared by utility_maker and safety_editor.
+"""Sensor topics -> stacked observations, shared by the proposal nodes and safety_editor.
 
-DDS orders messages per topic, never across topics, so a sensor set is assembled by
-header stamp: it is complete when every topic has delivered a message with that stamp.
-Each complete set advances the frame stack exactly once. The stack restarts when the
-stamp goes backwards (the bridge's sim time restarts at 0 with every episode, as
-Gazebo's does on reset) or when a set with an already-seen stamp carries a different
-frame; the same set published again (the bridge re-sends in lockstep) is a duplicate
-and does not advance the stack.
+Two ways to turn per-topic messages into frames (parameter `sensor_sync`):
+
+- `stamp` (the simulated lockstep loop, tests): DDS orders messages per topic, never
+  across topics, so a sensor set is assembled by header stamp: it is complete when every
+  topic has delivered a message with that stamp. Each complete set advances the frame
+  stack exactly once. The stack restarts when the stamp goes backwards (the bridge's sim
+  time restarts at 0 with every episode, as Gazebo's does on reset) or when a set with an
+  already-seen stamp carries a different frame; the same set published again (the bridge
+  re-sends in lockstep) is a duplicate and does not advance the stack.
+- `latest` (real robots, realtime sim): drivers stamp each sensor on its own clock and
+  rate, so stamps never match. A steady timer at the rate the policy was trained at
+  builds a frame from the newest message of every topic (zero-order hold) and pushes it,
+  provided every topic is fresher than `sensor_timeout`. The stack restarts after any
+  tick without a frame (missing, stale or invalid input: the history has a gap) and when a
+  topic's stamp goes backwards (a sim reset, a bag replayed in a loop).
 """
 
 from __future__ import annotations
@@ -19,12 +27,52 @@ from typing import Any
 
 import numpy as np
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu, LaserScan, MagneticField
 
 from seditor_ros import contract
-from seditor_ros.nodes import conversions
+from seditor_ros.nodes import common, conversions
+
+SYNC_MODES = ("stamp", "latest")
+
+
+@dataclass(frozen=True)
+class SensorSettings:
+    sync: str
+    """`stamp` or `latest` (see the module docstring)."""
+    timeout: float
+    """Seconds after which a topic's newest message counts as stale."""
+    control_period: float
+    """latest: seconds between frames (the rate the policy was trained at by default)."""
+
+
+def declare_sensor_settings(
+    node: Node, layout: contract.ObservationLayout
+) -> SensorSettings:
+    """The sensor parameters every node that assembles observations shares."""
+    sync = common.declare(
+        node, "sensor_sync", "latest",
+        "How sensor messages become frames: latest (a frame of the newest message of every "
+        "topic at control_rate: real robots, realtime sim) or stamp (one frame per set of "
+        "equal header stamps: the lockstep sim)",
+    )
+    if sync not in SYNC_MODES:
+        raise ValueError(f"sensor_sync must be stamp or latest, got {sync!r}")
+    timeout = common.declare(
+        node, "sensor_timeout", 0.25, "Seconds after which a sensor topic counts as stale",
+        minimum=1e-3,
+    )
+    trained_rate = 1.0 / layout.robot_spec.control_dt
+    control_rate = common.declare(
+        node, "control_rate", 0.0,
+        f"latest: Hz at which frames are built; 0: the rate the policy was trained at "
+        f"({trained_rate:g} Hz for {layout.robot})",
+        minimum=0.0, maximum=1000.0,
+    )
+    period = 1.0 / control_rate if control_rate > 0 else layout.robot_spec.control_dt
+    return SensorSettings(sync, timeout, period)
 
 
 @dataclass(frozen=True)
@@ -67,23 +115,48 @@ class SensorSetError(ValueError):
     """A complete set whose content the contract refuses (NaN, wrong ray count, ...)."""
 
 
-class SensorSetAssembler:
-    """Merges per-topic messages by stamp into complete sets and keeps the frame stack."""
+class _SensorBookkeeping:
+    """Arrival times per topic, the frame stack, and the contract's frame of merged fields."""
+
+    def __init__(self, layout: contract.ObservationLayout, topic_names: list[str]) -> None:
+        self.layout = layout
+        self.topic_names = topic_names
+        self._stack = contract.FrameStack(layout.frame_stack)
+        self.last_arrival: dict[str, float] = {}
+        """Monotonic arrival time of each topic's latest message."""
+        self.last_set_time: float | None = None
+        """Monotonic time the latest valid set was made."""
+
+    def _frame(self, parts: dict[str, dict[str, np.ndarray]]) -> np.ndarray:
+        merged = {key: value for part in parts.values() for key, value in part.items()}
+        try:
+            readings = conversions.readings_from_fields(self.layout.groups, merged)
+            return contract.frame_from_readings(self.layout, readings)
+        except (KeyError, ValueError) as error:
+            raise SensorSetError(str(error)) from None
+
+    def missing_and_stale(self, now: float, timeout: float) -> tuple[list[str], list[str]]:
+        """Topics never heard from, and topics whose latest message is older than timeout."""
+        missing = [name for name in self.topic_names if name not in self.last_arrival]
+        stale = [
+            name
+            for name in self.topic_names
+            if name in self.last_arrival and now - self.last_arrival[name] > timeout
+        ]
+        return missing, stale
+
+
+class SensorSetAssembler(_SensorBookkeeping):
+    """sensor_sync `stamp`: merges per-topic messages by stamp into complete sets."""
 
     def __init__(
         self, layout: contract.ObservationLayout, topic_names: list[str], max_pending: int = 8
     ) -> None:
-        self.layout = layout
-        self.topic_names = topic_names
+        super().__init__(layout, topic_names)
         self.max_pending = max_pending
         self._pending: OrderedDict[int, dict[str, dict[str, np.ndarray]]] = OrderedDict()
-        self._stack = contract.FrameStack(layout.frame_stack)
         self._last_stamp_ns: int | None = None
         self._last_frame: np.ndarray | None = None
-        self.last_arrival: dict[str, float] = {}
-        """Monotonic arrival time of each topic's latest message."""
-        self.last_set_time: float | None = None
-        """Monotonic time the latest valid set completed."""
 
     def add(
         self, topic: str, stamp_ns: int, fields: dict[str, np.ndarray], now: float
@@ -101,12 +174,7 @@ class SensorSetAssembler:
         while next(iter(self._pending)) != stamp_ns:
             self._pending.popitem(last=False)
         del self._pending[stamp_ns]
-        merged = {key: value for part in parts.values() for key, value in part.items()}
-        try:
-            readings = conversions.readings_from_fields(self.layout.groups, merged)
-            frame = contract.frame_from_readings(self.layout, readings)
-        except (KeyError, ValueError) as error:
-            raise SensorSetError(str(error)) from None
+        frame = self._frame(parts)
         self.last_set_time = now
         return self._advance(stamp_ns, frame)
 
@@ -123,34 +191,80 @@ class SensorSetAssembler:
         self._last_stamp_ns, self._last_frame = stamp_ns, frame
         return SensorSet(stamp_ns, observation, new_episode, duplicate)
 
-    def missing_and_stale(self, now: float, timeout: float) -> tuple[list[str], list[str]]:
-        """Topics never heard from, and topics whose latest message is older than timeout."""
-        missing = [name for name in self.topic_names if name not in self.last_arrival]
-        stale = [
-            name
-            for name in self.topic_names
-            if name in self.last_arrival and now - self.last_arrival[name] > timeout
-        ]
-        return missing, stale
+
+class LatestSensorSampler(_SensorBookkeeping):
+    """sensor_sync `latest`: holds the newest message of every topic; `sample` makes a set.
+
+    A set's stamp is the header stamp of the message that arrived last.
+    """
+
+    def __init__(
+        self, layout: contract.ObservationLayout, topic_names: list[str], timeout: float
+    ) -> None:
+        super().__init__(layout, topic_names)
+        self.timeout = timeout
+        self._newest: dict[str, dict[str, np.ndarray]] = {}
+        self._newest_stamp_ns: dict[str, int] = {}
+        self._arrived_last_ns = 0
+        self._after_gap = True
+        """No frame since start-up or since the last tick without one: no history."""
+        self._time_went_back = False
+        """A stamp went backwards (a sim reset): the held frames are another episode's."""
+
+    def add(self, topic: str, stamp_ns: int, fields: dict[str, np.ndarray], now: float) -> (
+        SensorSet | None
+    ):
+        """Hold one message. After a gap, the first moment every topic is fresh makes a set
+        at once, so editing resumes without waiting for a tick (and never with the set from
+        before the gap)."""
+        self.last_arrival[topic] = now
+        if stamp_ns < self._newest_stamp_ns.get(topic, stamp_ns):
+            self._time_went_back = True  # restart at the next tick, once the burst is in
+        self._newest[topic], self._newest_stamp_ns[topic] = fields, stamp_ns
+        self._arrived_last_ns = stamp_ns
+        return self.sample(now) if self._after_gap and self._all_fresh(now) else None
+
+    def sample(self, now: float) -> SensorSet | None:
+        """One control tick: a set of the newest messages (None if a topic is missing or
+        stale); raises SensorSetError when the contract refuses them."""
+        if not self._all_fresh(now):
+            self._after_gap = True
+            return None
+        try:
+            frame = self._frame(self._newest)
+        except SensorSetError:
+            self._after_gap = True
+            raise
+        new_episode = self._after_gap or self._time_went_back
+        self._after_gap = self._time_went_back = False
+        observation = self._stack.reset(frame) if new_episode else self._stack.push(frame)
+        self.last_set_time = now
+        return SensorSet(self._arrived_last_ns, observation, new_episode, duplicate=False)
+
+    def _all_fresh(self, now: float) -> bool:
+        missing, stale = self.missing_and_stale(now, self.timeout)
+        return not (missing or stale)
 
 
 class SensorInputs:
-    """Subscribes a node to the sensor topics of a layout (sensor QoS) and feeds an assembler.
+    """Subscribes a node to the sensor topics of a layout (sensor QoS) and makes sets.
 
-    `on_set(sensor_set)` runs for every complete valid set, `on_invalid(message)` for every
-    complete set the contract refuses.
+    `on_set(sensor_set)` runs for every valid set (stamp: each complete stamp; latest: each
+    control tick with fresh topics), `on_invalid(message)` for every set the contract
+    refuses.
     """
 
     def __init__(
         self,
         node: Node,
         layout: contract.ObservationLayout,
+        settings: SensorSettings,
         on_set: Callable[[SensorSet], None],
         on_invalid: Callable[[str], None],
     ) -> None:
         topics = sensor_topics(layout)
-        self._on_set = on_set
-        self._on_invalid = on_invalid
+        self.on_set = on_set
+        self.on_invalid = on_invalid
         self.subscriptions = [
             node.create_subscription(
                 topic.message_type, topic.name, self._callback_for(index, topic),
@@ -160,7 +274,18 @@ class SensorInputs:
         ]
         # Keyed by the resolved (remapped) names, so causes name the topics a user sees.
         self.topic_names = [subscription.topic_name for subscription in self.subscriptions]
-        self.assembler = SensorSetAssembler(layout, self.topic_names)
+        self.settings = settings
+        self.assembler: SensorSetAssembler | LatestSensorSampler
+        self.timer = None
+        if settings.sync == "stamp":
+            self.assembler = SensorSetAssembler(layout, self.topic_names)
+        else:
+            self.assembler = LatestSensorSampler(layout, self.topic_names, settings.timeout)
+            # Steady clock: a real robot's control rate is wall time, sim time or not.
+            self.timer = node.create_timer(
+                settings.control_period, self._on_control_tick,
+                clock=Clock(clock_type=ClockType.STEADY_TIME),
+            )
 
     def _callback_for(self, index: int, topic: SensorTopic) -> Callable[[Any], None]:
         def callback(message: Any) -> None:
@@ -170,9 +295,18 @@ class SensorInputs:
             try:
                 sensor_set = self.assembler.add(self.topic_names[index], stamp_ns, fields, now)
             except SensorSetError as error:
-                self._on_invalid(str(error))
+                self.on_invalid(str(error))
                 return
             if sensor_set is not None:
-                self._on_set(sensor_set)
+                self.on_set(sensor_set)
 
         return callback
+
+    def _on_control_tick(self) -> None:
+        try:
+            sensor_set = self.assembler.sample(time.monotonic())
+        except SensorSetError as error:
+            self.on_invalid(str(error))
+            return
+        if sensor_set is not None:
+            self.on_set(sensor_set)

@@ -1,0 +1,32 @@
+"""goal_planner: the scripted goal-seeking planner as a ROS proposal source.
+
+Drives at the goal and ignores every obstacle (seditor_ros.planner): the naive planner a
+user puts in front of the shield. Same parameters, sensor handling and stamped lockstep
+handshake as utility_maker (seditor_ros.nodes.proposals), so it replaces it as is.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+
+from rclpy.node import Node
+
+from seditor_ros.nodes import common
+from seditor_ros.nodes.proposals import ProposalPublisher
+from seditor_ros.planner import goal_seeking_action
+
+
+class GoalPlanner(Node):
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__("goal_planner", **node_kwargs)
+        layout = common.declare_task(self)
+        self.get_logger().info(f"proposing {self.get_parameter('task').value} goal-seeking")
+        self.proposals = ProposalPublisher(self, layout, partial(goal_seeking_action, layout))
+
+
+def main(args: list[str] | None = None) -> None:
+    raise SystemExit(common.run_node(GoalPlanner, args))
+
+
+if __name__ == "__main__":
+    main()

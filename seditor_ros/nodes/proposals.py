@@ -1,0 +1,66 @@
+"""What every proposal node shares: sensor sets in, one `cmd_vel_proposal` per set out.
+
+utility_maker and goal_planner differ only in the function that turns a stacked
+observation into a normalized action, so either is a drop-in for the other. A
+TwistStamped proposal carries the stamp of the sensor set it was computed from, so the
+safety editor edits it with that same set even when DDS delivers topics out of order.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from geometry_msgs.msg import Twist, TwistStamped
+from rclpy.node import Node
+
+from seditor_ros import contract
+from seditor_ros.nodes import common, conversions
+from seditor_ros.nodes.sensor_inputs import SensorInputs, SensorSet, declare_sensor_settings
+
+
+class ProposalPublisher:
+    """Subscribes `node` to the sensors and publishes `propose(observation)` for every set."""
+
+    def __init__(
+        self,
+        node: Node,
+        layout: contract.ObservationLayout,
+        propose: Callable[[np.ndarray], np.ndarray],
+    ) -> None:
+        self.node = node
+        self.layout = layout
+        self.propose = propose
+        self.stamped = common.declare(
+            node, "stamped", False,
+            "Publish TwistStamped proposals stamped with their sensor set (for sync_proposals)",
+        )
+        self.frame_id = common.declare(
+            node, "frame_id", "base_link", "header.frame_id of TwistStamped proposals"
+        )
+        self.publisher = node.create_publisher(
+            TwistStamped if self.stamped else Twist, "cmd_vel_proposal", 10
+        )
+        self.sensors = SensorInputs(
+            node, layout, declare_sensor_settings(node, layout), self.on_sensor_set,
+            self.on_invalid_sensors,
+        )
+
+    def on_sensor_set(self, sensor_set: SensorSet) -> None:
+        # A duplicate (re-sent) set is answered again: the first answer may have been lost.
+        twist = conversions.twist_from_action(
+            self.layout.robot, self.propose(sensor_set.observation)
+        )
+        if not self.stamped:
+            self.publisher.publish(twist)
+            return
+        message = TwistStamped(twist=twist)
+        message.header.stamp = conversions.ns_to_stamp(sensor_set.stamp_ns)
+        message.header.frame_id = self.frame_id
+        self.publisher.publish(message)
+
+    def on_invalid_sensors(self, problem: str) -> None:
+        # No proposal: the safety editor sees the same input and fails safe.
+        self.node.get_logger().warn(
+            f"no proposal, invalid sensor input: {problem}", throttle_duration_sec=5.0
+        )
