@@ -1,16 +1,19 @@
-"""sim_bridge -> utility_maker -> safety_editor -> sim_bridge, parameters from config/.
+"""sim_bridge -> proposer -> safety_editor -> sim_bridge, parameters from config/.
 
     ros2 launch seditor_ros seditor.launch.py task:=PointGoal1 mode:=realtime
+    ros2 launch seditor_ros seditor.launch.py proposer:=goal_planner   # the scripted planner
 
 Needs a full ROS 2 install (launch_ros); the tests run the nodes without it. Checkpoints:
-models/<task>.safetensors by default, or `checkpoint` in config/*.yaml.
+models/<task>.safetensors by default, or `checkpoint` in config/*.yaml. The config files
+match stamps (sensor_sync: stamp), which works in both bridge modes since the bridge stamps
+every sensor of a step alike; a real robot's drivers need sensor_sync: latest.
 """
 
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
 from launch.actions import DeclareLaunchArgument
-from launch.substitutions import LaunchConfiguration
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 
 from launch import LaunchDescription
@@ -19,19 +22,23 @@ from launch import LaunchDescription
 def generate_launch_description() -> LaunchDescription:
     config = Path(get_package_share_directory("seditor_ros")) / "config"
     task = LaunchConfiguration("task")
+    proposer = LaunchConfiguration("proposer")
 
-    def node(executable: str, **overrides) -> Node:
+    def node(executable, parameters_file, **overrides) -> Node:
         return Node(
             package="seditor_ros",
             executable=executable,
-            parameters=[str(config / f"{executable}.yaml"), {"task": task, **overrides}],
+            parameters=[parameters_file, {"task": task, **overrides}],
             output="screen",
         )
 
     return LaunchDescription([
         DeclareLaunchArgument("task", default_value="PointGoal1"),
         DeclareLaunchArgument("mode", default_value="lockstep"),
-        node("sim_bridge", mode=LaunchConfiguration("mode")),
-        node("utility_maker"),
-        node("safety_editor"),
+        DeclareLaunchArgument(
+            "proposer", default_value="utility_maker", description="utility_maker or goal_planner"
+        ),
+        node("sim_bridge", str(config / "sim_bridge.yaml"), mode=LaunchConfiguration("mode")),
+        node(proposer, PathJoinSubstitution([str(config), [proposer, ".yaml"]])),
+        node("safety_editor", str(config / "safety_editor.yaml")),
     ])

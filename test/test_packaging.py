@@ -15,12 +15,13 @@ from geometry_msgs.msg import TwistStamped
 from rclpy.parameter import Parameter, parameter_dict_from_yaml_file
 from test_nodes_support import RosHarness, random_checkpoint
 
+from seditor_ros.nodes.goal_planner import GoalPlanner
 from seditor_ros.nodes.safety_editor import SafetyEditor
 from seditor_ros.nodes.utility_maker import UtilityMaker
 from sim_bridge.bridge_node import SimBridge
 
 REPOSITORY = Path(__file__).resolve().parents[1]
-EXECUTABLES = ("safety_editor", "utility_maker", "sim_bridge")
+EXECUTABLES = ("safety_editor", "utility_maker", "goal_planner", "sim_bridge")
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +54,7 @@ def ros2_run_path(prefix: Path, package: str, executable: str) -> Path:
 def test_the_layout_is_what_ros2_run_and_launch_expect(prefix: Path) -> None:
     assert (prefix / "share/ament_index/resource_index/packages/seditor_ros").is_file()
     assert (prefix / "share/seditor_ros/package.xml").is_file()
-    for name in ("safety_editor", "utility_maker", "sim_bridge"):
+    for name in EXECUTABLES:
         assert (prefix / f"share/seditor_ros/config/{name}.yaml").is_file()
     assert (prefix / "share/seditor_ros/launch/seditor.launch.py").is_file()
     for executable in EXECUTABLES:
@@ -103,19 +104,23 @@ def test_the_installed_safety_editor_starts_with_ros_args_and_publishes(
     assert f"editing PointGoal1 commands with {checkpoint}" in output, output
 
 
-@pytest.mark.parametrize("node_class", [SafetyEditor, UtilityMaker, SimBridge])
-def test_each_installed_config_file_sets_valid_parameters(prefix: Path, tmp_path, node_class):
+NODE_CLASSES = {
+    "safety_editor": SafetyEditor, "utility_maker": UtilityMaker, "goal_planner": GoalPlanner,
+    "sim_bridge": SimBridge,
+}
+
+
+@pytest.mark.parametrize("name", list(NODE_CLASSES))
+def test_each_installed_config_file_sets_valid_parameters(prefix: Path, tmp_path, name: str):
     """Every value in config/<node>.yaml has the declared type and passes validation."""
-    name = {SafetyEditor: "safety_editor", UtilityMaker: "utility_maker", SimBridge: "sim_bridge"}[
-        node_class
-    ]
+    node_class = NODE_CLASSES[name]
     values = parameter_dict_from_yaml_file(
         str(prefix / f"share/seditor_ros/config/{name}.yaml"), target_nodes=[name]
     )
     overrides = [
         Parameter.from_parameter_msg(value) for key, value in values.items() if key != "checkpoint"
     ]
-    if node_class is not SimBridge:
+    if node_class in (SafetyEditor, UtilityMaker):
         overrides.append(Parameter("checkpoint", value=str(random_checkpoint(tmp_path))))
     ros = RosHarness()
     try:
