@@ -9,3 +9,4 @@ sim_bridge:
     stamped: true               # cmd_vel is TwistStamped (safety_editor stamped: true)
     auto_reset: true            # start a new episode when one ends
     max_episodes: 0             # stop after this many episodes (0: never)
+    max_episode_steps: 0        # end an episode after this many steps (0: the task's 1000)

@@ -1,8 +1,14 @@
-"""`make demo`: sim_bridge -> utility_maker -> safety_editor in lockstep, in one process.
+"""`make demo`: the shield through ROS in lockstep, with and without the editor.
 
-Runs a few PointGoal1 episodes with the best checkpoint available (the shipped
-models/PointGoal1.safetensors, else a freshly initialised one), prints each episode's
-success and cost violations, and writes a GIF of the first episode.
+Runs the same N episodes (same seed, so the same layouts) of PointGoal1 four times, each
+through sim_bridge -> proposer -> safety_editor over DDS in one process:
+
+    (a) utility_maker + editor   (b) utility_maker alone (editing off via ~/enable)
+    (c) goal_planner + editor    (d) goal_planner alone
+
+and prints success rate, violations per 1,000 steps and mean episode length side by side,
+then writes a GIF of one shielded episode. The checkpoint is models/<task>.safetensors;
+without it a freshly initialised (untrained) one stands in, with a loud note.
 """
 
 from __future__ import annotations
@@ -12,6 +18,7 @@ import json
 import os
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -19,111 +26,232 @@ import rclpy
 import torch
 from PIL import Image
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
+from std_srvs.srv import SetBool
 
+from seditor_ros import contract
 from seditor_ros.nodes.common import checkpoint_path
+from seditor_ros.nodes.goal_planner import GoalPlanner
 from seditor_ros.nodes.safety_editor import SafetyEditor
 from seditor_ros.nodes.utility_maker import UtilityMaker
 from seditor_ros.policy.inference import save_initial_checkpoint
 from sim_bridge.bridge_node import SimBridge
 
 GIF_FRAME_EVERY = 4
-"""Keep every 4th step (80 ms of sim time per frame): the GIF plays in real time."""
+"""Keep every 4th step: the GIF plays in real time at the robot's control rate."""
+
+FALLBACK_MAX_STEPS = 200
+"""Episode cap with an untrained checkpoint, whose UM stands still for all 1000 steps."""
+
+
+@dataclass(frozen=True)
+class Configuration:
+    name: str
+    proposer: type[Node]
+    editing: bool
+
+
+CONFIGURATIONS = (
+    Configuration("UM + editor", UtilityMaker, editing=True),
+    Configuration("UM alone", UtilityMaker, editing=False),
+    Configuration("planner + editor", GoalPlanner, editing=True),
+    Configuration("planner alone", GoalPlanner, editing=False),
+)
+
+
+@dataclass
+class Result:
+    configuration: Configuration
+    summaries: list[dict] = field(default_factory=list)
+    """The bridge's per-episode summaries (steps, violations, success, ...)."""
+    frames: list[np.ndarray] = field(default_factory=list)
+
+    def row(self) -> tuple[float, float, float]:
+        """(success rate, violations per 1,000 steps, mean episode length)."""
+        steps = sum(summary["steps"] for summary in self.summaries)
+        violations = sum(summary["violations"] for summary in self.summaries)
+        successes = sum(summary["success"] for summary in self.summaries)
+        count = max(len(self.summaries), 1)
+        return successes / count, 1000.0 * violations / max(steps, 1), steps / count
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="PointGoal1")
-    parser.add_argument("--episodes", type=int, default=3)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--episodes", type=int, default=10, help="per configuration")
+    parser.add_argument("--seed", type=int, default=0, help="seed of every configuration")
     parser.add_argument("--checkpoint", default="", help="default: models/<task>.safetensors")
+    parser.add_argument(
+        "--max-steps", type=int, default=None,
+        help=f"episode cap (default: the task's 1000; {FALLBACK_MAX_STEPS} with an untrained "
+        "checkpoint)",
+    )
     parser.add_argument("--gif", default="", help="default: runs/demo/<task>.gif")
-    parser.add_argument("--time-limit", type=float, default=110.0, help="wall-clock seconds")
+    parser.add_argument(
+        "--time-limit", type=float, default=170.0,
+        help="wall-clock seconds for all configurations; the rest is skipped",
+    )
     return parser.parse_args(argv)
 
 
-def choose_checkpoint(args: argparse.Namespace, scratch: Path) -> Path:
+def choose_checkpoint(args: argparse.Namespace, scratch: Path) -> tuple[Path, bool]:
+    """The checkpoint to run and whether it is trained."""
     path = checkpoint_path(args.checkpoint, args.task)
     if path.is_file():
         print(f"checkpoint: {path}")
-        return path
+        return path, True
     fresh = scratch / f"{args.task}-initial.safetensors"
     save_initial_checkpoint(fresh, args.task, args.seed)
-    print(f"checkpoint: none at {path}; using a freshly initialised (untrained) one")
-    return fresh
+    banner = "!" * 88
+    print(f"{banner}\n!! NO TRAINED CHECKPOINT at {path}\n"
+          "!! Using a freshly initialised, UNTRAINED one: its UM stands still and its editor "
+          "leaves\n!! every proposal as it is, so the table shows the plumbing, not the "
+          f"shield.\n!! Train one with seditor-train.\n{banner}")
+    return fresh, False
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     # A script, not a node, so it may: DDS stays on this machine, on a domain of its own.
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 90 + 10))
     torch.set_num_threads(1)
-    gif_path = Path(args.gif or f"runs/demo/{args.task}.gif")
+    started = time.monotonic()
     with tempfile.TemporaryDirectory() as scratch:
-        checkpoint = choose_checkpoint(args, Path(scratch))
+        checkpoint, trained = choose_checkpoint(args, Path(scratch))
+        max_steps = args.max_steps if args.max_steps is not None else (
+            0 if trained else FALLBACK_MAX_STEPS
+        )
+        # Untrained, the UM stands still: the planner's shielded episode shows more.
+        gif_configuration = CONFIGURATIONS[0] if trained else CONFIGURATIONS[2]
+        deadline = started + args.time_limit
+        results = []
         rclpy.init()
         try:
-            summaries, frames = run_episodes(args, checkpoint)
+            for configuration in CONFIGURATIONS:
+                results.append(run_configuration(
+                    args, configuration, checkpoint, max_steps, deadline,
+                    record_gif=configuration is gif_configuration,
+                ))
         finally:
             rclpy.try_shutdown()
-    for summary in summaries:
-        print(
-            f"episode {summary['episode']}: success={summary['success']} "
-            f"violations={summary['violations']} steps={summary['steps']} "
-            f"return={summary['return']:.2f}"
-        )
-    if frames:
-        gif_path.parent.mkdir(parents=True, exist_ok=True)
-        images = [Image.fromarray(frame) for frame in frames]
-        images[0].save(
-            gif_path, save_all=True, append_images=images[1:], loop=0,
-            duration=round(1000 * GIF_FRAME_EVERY * 0.02),
-        )
-        print(f"GIF of episode 1 ({len(frames)} frames): {gif_path}")
-    return 0 if len(summaries) == args.episodes else 1
+    print_table(args, results, max_steps, time.monotonic() - started)
+    gif_result = next(result for result in results if result.configuration is gif_configuration)
+    write_gif(args, gif_result)
+    complete = all(len(result.summaries) == args.episodes for result in results)
+    if not complete:
+        print(f"time limit ({args.time_limit:g} s) reached: some episodes were not run")
+    return 0 if complete else 1
 
 
-def run_episodes(args: argparse.Namespace, checkpoint: Path) -> tuple[list[dict], list]:
-    """Spin the three nodes until the bridge has run `args.episodes` episodes."""
-    parameters = {"task": args.task, "checkpoint": str(checkpoint)}
-    bridge = SimBridge(
-        render_mode="rgb_array",
-        parameter_overrides=_overrides(
-            task=args.task, seed=args.seed, stamped=True, max_episodes=args.episodes
-        ),
-    )
-    proposer = UtilityMaker(parameter_overrides=_overrides(**parameters, stamped=True))
+def run_configuration(
+    args: argparse.Namespace,
+    configuration: Configuration,
+    checkpoint: Path,
+    max_steps: int,
+    deadline: float,
+    record_gif: bool,
+) -> Result:
+    """Spin bridge, proposer, editor and a listener until the bridge has run the episodes."""
+    result = Result(configuration)
+    lockstep = {"task": args.task, "sensor_sync": "stamp", "stamped": True}
+    proposer_parameters = dict(lockstep)
+    if configuration.proposer is UtilityMaker:
+        proposer_parameters["checkpoint"] = str(checkpoint)
+    proposer = configuration.proposer(parameter_overrides=_overrides(**proposer_parameters))
     editor = SafetyEditor(parameter_overrides=_overrides(
-        **parameters, stamped=True, proposal_stamped=True, sync_proposals=True
+        **lockstep, checkpoint=str(checkpoint), proposal_stamped=True, sync_proposals=True
     ))
-    summaries: list[dict] = []
     listener = rclpy.create_node("demo_listener")
     listener.create_subscription(
-        String, "episode", lambda message: summaries.append(json.loads(message.data)), 10
+        String, "episode", lambda message: result.summaries.append(json.loads(message.data)), 10
     )
-    frames: list[np.ndarray] = [bridge.env.render()]
-
-    def record_frame() -> None:
-        if bridge.episode == 0 and bridge.episode_steps % GIF_FRAME_EVERY == 0:
-            frames.append(bridge.env.render())
-
-    bridge.step_observers.append(record_frame)
     executor = SingleThreadedExecutor()
-    nodes = [bridge, proposer, editor, listener]
+    nodes: list[Node] = [proposer, editor, listener]
     for node in nodes:
         executor.add_node(node)
-    deadline = time.monotonic() + args.time_limit
     try:
-        while len(summaries) < args.episodes and time.monotonic() < deadline:
+        # Editing is switched before the world starts, so no step of the episode is edited
+        # by mistake; through the service, as an operator would.
+        set_editing(executor, listener, configuration.editing)
+        bridge = SimBridge(
+            render_mode="rgb_array" if record_gif else None,
+            parameter_overrides=_overrides(
+                task=args.task, seed=args.seed, stamped=True, max_episodes=args.episodes,
+                max_episode_steps=max_steps,
+            ),
+        )
+        nodes.append(bridge)
+        executor.add_node(bridge)
+        if record_gif:
+            record_first_episode(bridge, result.frames)
+        while len(result.summaries) < args.episodes and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
     finally:
         for node in nodes:
             executor.remove_node(node)
             node.destroy_node()
         executor.shutdown()
-    return summaries, frames
+    return result
+
+
+def set_editing(executor: SingleThreadedExecutor, node: Node, editing: bool) -> None:
+    client = node.create_client(SetBool, "/safety_editor/enable")
+    future = client.call_async(SetBool.Request(data=editing))
+    executor.spin_until_future_complete(future, timeout_sec=10.0)
+    if not (future.done() and future.result().success):
+        raise RuntimeError("safety_editor ~/enable did not answer")
+    node.destroy_client(client)
+
+
+def record_first_episode(bridge: SimBridge, frames: list[np.ndarray]) -> None:
+    frames.append(bridge.env.render())
+
+    def record_frame() -> None:
+        if bridge.episode == 0 and bridge.episode_steps % GIF_FRAME_EVERY == 0:
+            frames.append(bridge.env.render())
+
+    bridge.step_observers.append(record_frame)
+
+
+def print_table(
+    args: argparse.Namespace, results: list[Result], max_steps: int, seconds: float
+) -> None:
+    cap = f"at most {max_steps} steps each" if max_steps else "the task's step limit"
+    print(f"\n{args.task} through ROS (lockstep), {args.episodes} episodes per configuration, "
+          f"seed {args.seed} (the same layouts in every row), {cap}:\n")
+    print(f"{'configuration':<20} {'episodes':>8} {'success':>8} {'violations/1k':>14} "
+          f"{'mean length':>12}")
+    for result in results:
+        success, violations, length = result.row()
+        print(f"{result.configuration.name:<20} {len(result.summaries):>8} {success:>8.2f} "
+              f"{violations:>14.1f} {length:>12.1f}")
+    print("\nper episode (S success / F failure, then violating steps):")
+    for result in results:
+        episodes = " ".join(
+            f"{'S' if summary['success'] else 'F'}{summary['violations']}"
+            for summary in result.summaries
+        )
+        print(f"  {result.configuration.name:<18} {episodes}")
+    print(f"\n{seconds:.0f} s in all")
+
+
+def write_gif(args: argparse.Namespace, result: Result) -> None:
+    if not result.frames:
+        return
+    path = Path(args.gif or f"runs/demo/{args.task}.gif")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    images = [Image.fromarray(frame) for frame in result.frames]
+    control_dt = contract.layout_for_task(args.task).robot_spec.control_dt
+    images[0].save(
+        path, save_all=True, append_images=images[1:], loop=0,
+        duration=round(1000 * GIF_FRAME_EVERY * control_dt),
+    )
+    outcome = "success" if result.summaries and result.summaries[0]["success"] else "failure"
+    print(f"GIF of {result.configuration.name}, episode 1 ({outcome}, {len(images)} frames): "
+          f"{path}")
 
 
 def _overrides(**parameters) -> list[Parameter]:

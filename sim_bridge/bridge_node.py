@@ -207,6 +207,10 @@ class SimBridge(Node):
         self.max_episodes = self._declare(
             "max_episodes", 0, "Stop after this many episodes (0: never)", minimum=0
         )
+        self.max_episode_steps = self._declare(
+            "max_episode_steps", 0,
+            "End (truncate) an episode after this many steps (0: the task's limit)", minimum=0,
+        )
 
         self.env = SafetyGymEnv(task, render_mode=render_mode)
         self.layout = self.env.layout
@@ -296,6 +300,7 @@ class SimBridge(Node):
         self.cost_publisher.publish(Float64(data=cost))
         for observer in self.step_observers:
             observer()
+        truncated = truncated or 0 < self.max_episode_steps <= self.episode_steps
         if terminated or truncated:
             self.end_episode()
         else:

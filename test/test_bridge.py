@@ -199,6 +199,19 @@ def test_episode_end_is_summarised_and_restarts_the_stamps(ros) -> None:
     assert stamps[:5] == [0, 20_000_000, 40_000_000, 60_000_000, 0]
 
 
+def test_max_episode_steps_truncates_episodes(ros) -> None:
+    recorder = Recorder(ros, {"episode": String})
+    command = recorder.node.create_publisher(Twist, "cmd_vel", 10)
+    bridge = ros.add(SimBridge(**ros.kwargs(max_episode_steps=3)))
+    assert ros.spin_until(lambda: command.get_subscription_count() > 0, 5.0)
+    for _ in range(4):
+        command.publish(forward(0.0))
+    assert ros.spin_until(lambda: recorder.messages["episode"] and bridge.env.step_count == 1, 5.0)
+    summary = json.loads(recorder.messages["episode"][0].data)
+    assert (summary["steps"], summary["success"]) == (3, False)
+    assert bridge.episode_steps == 1  # the fourth command stepped the next episode
+
+
 def test_reset_service_starts_a_new_episode(ros) -> None:
     node = ros.helper_node()
     command = node.create_publisher(Twist, "cmd_vel", 10)
