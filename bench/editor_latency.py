@@ -12,6 +12,7 @@ Prints (measured, never asserted; targets: inference p99 <= 0.5 ms, end-to-end p
 
     .venv/bin/python bench/editor_latency.py
     .venv/bin/python bench/editor_latency.py --rates 50 500 1000 --seconds 2
+    .venv/bin/python bench/editor_latency.py --sensor-sync stamp   # frames per stamped set
 """
 
 from __future__ import annotations
@@ -152,6 +153,10 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=5000)
     parser.add_argument("--seconds", type=float, default=3.0, help="per proposal rate")
     parser.add_argument("--rates", type=float, nargs="+", default=[50, 200, 500, 1000, 2000])
+    parser.add_argument(
+        "--sensor-sync", default="latest", choices=["latest", "stamp"],
+        help="the editor's sensor_sync (latest: its default, frames at 50 Hz from a timer)",
+    )
     args = parser.parse_args()
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 90 + 10))
@@ -169,6 +174,7 @@ def main() -> None:
             [sys.executable, "-m", "seditor_ros.nodes.safety_editor", "--ros-args",
              "-p", f"task:={args.task}", "-p", f"checkpoint:={path}",
              "-p", "stamped:=true", "-p", "proposal_stamped:=true",
+             "-p", f"sensor_sync:={args.sensor_sync}",
              "--log-level", "error"],
         )
         rclpy.init()

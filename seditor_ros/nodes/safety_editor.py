@@ -310,6 +310,7 @@ class SafetyEditor(Node):
             level, message = OK, "editing"
         values = [
             KeyValue(key="enabled", value=str(self.enabled)),
+            KeyValue(key="sensor_sync", value=self.sensors.settings.sync),
             KeyValue(key="edits", value=str(self.edits)),
             KeyValue(key="failsafe_commands", value=str(self.failsafe_commands)),
         ]
