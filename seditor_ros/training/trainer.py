@@ -3,6 +3,7 @@
 Run directory:
     policy.safetensors         the shipped policy checkpoint (what the nodes load)
     trainer_state.safetensors  everything `--resume` needs (never pickled)
+    snapshots/                 policy-<env steps>.safetensors at every periodic evaluation
     metrics.csv                one row per log interval (and per evaluation)
     tensorboard/               the same scalars plus the algorithm's losses
 
@@ -40,6 +41,7 @@ from seditor_ros.training.state import load_state, save_state
 
 POLICY_FILE = "policy.safetensors"
 STATE_FILE = "trainer_state.safetensors"
+SNAPSHOT_DIR = "snapshots"
 METRICS_FILE = "metrics.csv"
 METRICS_COLUMNS = (
     "env_steps", "updates", "wall_time_s", "steps_per_s", "train_episodes",
@@ -133,11 +135,10 @@ class Trainer:
             "rng": {"torch": torch.get_rng_state(), "numpy": self.rng.bit_generator.state},
         }
 
-    def save(self) -> None:
-        """Policy checkpoint, then full trainer state; each written atomically."""
-        self.counters.last_checkpoint = self.counters.env_steps
+    def save_policy(self, path: Path) -> None:
+        """The policy checkpoint (the shipped format), written atomically."""
         save_checkpoint(
-            self.run_dir / POLICY_FILE,
+            path,
             self.algorithm.policy_tensors(),
             policy_metadata(
                 self.algorithm_name, self.task, self.seed, self.counters.env_steps,
@@ -145,6 +146,11 @@ class Trainer:
                 training_config=self.config.to_dict(),
             ),
         )
+
+    def save(self) -> None:
+        """Policy checkpoint, then full trainer state; each written atomically."""
+        self.counters.last_checkpoint = self.counters.env_steps
+        self.save_policy(self.run_dir / POLICY_FILE)
         save_state(self.run_dir / STATE_FILE, self.state())
 
     @classmethod
@@ -203,6 +209,10 @@ class Trainer:
         episodes = run_episodes(act, self.task, self.config.eval_episodes, seed=10_000 + self.seed)
         self.last_evaluation = {"env_steps": self.counters.env_steps, **summarize(episodes)}
         self.counters.last_eval = self.counters.env_steps
+        # Safe-RL runs are not monotone (λ can overshoot into a robot that stands still):
+        # keep every evaluated policy so the best one can be chosen and re-evaluated.
+        snapshot = f"policy-{self.counters.env_steps:09d}.safetensors"
+        self.save_policy(self.run_dir / SNAPSHOT_DIR / snapshot)
         return self.last_evaluation
 
     # ------------------------------------------------------------------ the loop
