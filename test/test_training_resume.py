@@ -70,3 +70,7 @@ def test_resume_after_kill_continues_the_counter_and_appends_metrics(tmp_path) -
     assert "--resume" in policy.metadata["command"]
     assert policy.metadata["evaluation"]["episodes"] == 1
 
+    # Every periodic evaluation (here: the final one) leaves a loadable policy snapshot.
+    final = state["counters"]["env_steps"]
+    snapshot = ShieldPolicy.load(run_dir / "snapshots" / f"policy-{final:09d}.safetensors")
+    assert snapshot.metadata["evaluation"]["env_steps"] == final
