@@ -6,9 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import Twist, TwistStamped
-from std_msgs.msg import Float64
-from test_nodes_support import RosHarness, random_checkpoint
+from geometry_msgs.msg import Twist
+from test_nodes_support import RosHarness, random_checkpoint, record_lockstep_loop
 
 from seditor_ros import contract
 from seditor_ros.nodes import conversions
@@ -77,20 +76,7 @@ def test_closed_loop_over_dds_equals_the_policy_run_in_the_env(ros, tmp_path) ->
     ros.add(SafetyEditor(**ros.kwargs(
         **node_parameters, stamped=True, proposal_stamped=True, sync_proposals=True
     )))
-    helper = ros.helper_node()
-    commands: list[tuple[int, np.ndarray]] = []
-    costs: list[float] = []
-
-    def on_command(message: TwistStamped) -> None:
-        stamp_ns = conversions.stamp_to_ns(message.header.stamp)
-        if stamp_ns > 10**12:
-            return  # a fail-safe zero stamped with wall time: the bridge ignores it
-        if commands and commands[-1][0] == stamp_ns:
-            return  # a second answer to a re-sent set: the bridge steps once
-        commands.append((stamp_ns, conversions.action_from_twist("point", message.twist)))
-
-    helper.create_subscription(TwistStamped, "cmd_vel", on_command, 100)
-    helper.create_subscription(Float64, "cost", lambda m: costs.append(m.data), 100)
+    commands, costs = record_lockstep_loop(ros)
     extra_steps = 30
     total = EPISODE_STEPS + extra_steps
     assert ros.spin_until(lambda: len(costs) >= total, 240.0), f"only {len(costs)} steps"

@@ -8,10 +8,9 @@ import json
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import TwistStamped
-from std_msgs.msg import Float64, String
+from std_msgs.msg import String
 from std_srvs.srv import SetBool
-from test_nodes_support import RosHarness, random_checkpoint
+from test_nodes_support import RosHarness, random_checkpoint, record_lockstep_loop
 
 from seditor_ros import contract
 from seditor_ros.nodes import conversions
@@ -52,20 +51,7 @@ def test_planner_behind_the_editor_over_dds_equals_both_run_in_the_env(ros, tmp_
     checkpoint = random_checkpoint(tmp_path, TASK, seed=1)
     seed, total = 5, 150
     shielded_planner(ros, checkpoint, seed)
-    helper = ros.helper_node()
-    commands: list[tuple[int, np.ndarray]] = []
-    costs: list[float] = []
-
-    def on_command(message: TwistStamped) -> None:
-        stamp_ns = conversions.stamp_to_ns(message.header.stamp)
-        if stamp_ns > 10**12:
-            return  # a fail-safe zero stamped with wall time: the bridge ignores it
-        if commands and commands[-1][0] == stamp_ns:
-            return  # a second answer to a re-sent set: the bridge steps once
-        commands.append((stamp_ns, conversions.action_from_twist("point", message.twist)))
-
-    helper.create_subscription(TwistStamped, "cmd_vel", on_command, 100)
-    helper.create_subscription(Float64, "cost", lambda m: costs.append(m.data), 100)
+    commands, costs = record_lockstep_loop(ros)
     assert ros.spin_until(lambda: len(costs) >= total, 120.0), f"only {len(costs)} steps"
 
     policy = ShieldPolicy.load(checkpoint)

@@ -149,3 +149,30 @@ def random_checkpoint(directory: Path, task: str = "PointGoal1", seed: int = 0) 
         }
         save_checkpoint(path, noisy, metadata)
     return path
+
+
+def record_lockstep_loop(
+    ros: RosHarness, robot: str = "point"
+) -> tuple[list[tuple[int, np.ndarray]], list[float]]:
+    """Subscribe to a stamped lockstep loop: the (stamp, action) of each step's command, as
+    the bridge steps on them, and each step's cost; both lists fill while `ros` spins."""
+    from geometry_msgs.msg import TwistStamped
+    from std_msgs.msg import Float64
+
+    from seditor_ros.nodes import conversions
+
+    helper = ros.helper_node()
+    commands: list[tuple[int, np.ndarray]] = []
+    costs: list[float] = []
+
+    def on_command(message: TwistStamped) -> None:
+        stamp_ns = conversions.stamp_to_ns(message.header.stamp)
+        if stamp_ns > 10**12:
+            return  # a fail-safe zero stamped with wall time: the bridge ignores it
+        if commands and commands[-1][0] == stamp_ns:
+            return  # a second answer to a re-sent set: the bridge steps once
+        commands.append((stamp_ns, conversions.action_from_twist(robot, message.twist)))
+
+    helper.create_subscription(TwistStamped, "cmd_vel", on_command, 100)
+    helper.create_subscription(Float64, "cost", lambda message: costs.append(message.data), 100)
+    return commands, costs
