@@ -7,7 +7,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from geometry_msgs.msg import Twist
-from test_nodes_support import RosHarness, random_checkpoint, record_lockstep_loop
+from test_nodes_support import (
+    RosHarness,
+    over_ros,
+    random_checkpoint,
+    record_lockstep_loop,
+    run_shield_in_env,
+)
 
 from seditor_ros import contract
 from seditor_ros.nodes import conversions
@@ -26,11 +32,6 @@ def ros():
     harness = RosHarness()
     yield harness
     harness.close()
-
-
-def over_ros(robot: str, action: np.ndarray) -> np.ndarray:
-    """The action after a trip through a Twist, as the receiving node sees it."""
-    return conversions.action_from_twist(robot, conversions.twist_from_action(robot, action))
 
 
 def test_editor_observation_equals_the_env_stack_over_200_steps(ros, tmp_path) -> None:
@@ -61,7 +62,7 @@ def test_editor_observation_equals_the_env_stack_over_200_steps(ros, tmp_path) -
                 world.place_robot(goal.x, goal.y, 0.0)
         action = rng.uniform(-1, 1, 2).astype(np.float32)
         command.publish(conversions.twist_from_action("point", action))
-        frame, _, terminated, truncated, _ = env.step(over_ros("point", action))
+        frame, _, terminated, truncated, _ = env.step(over_ros(action))
         expected = stack.reset(env.reset()[0]) if terminated or truncated else stack.push(frame)
     assert worst <= 1e-6
     assert worst == 0.0  # bit for bit: the same contract code on the same float32/float64s
@@ -83,17 +84,9 @@ def test_closed_loop_over_dds_equals_the_policy_run_in_the_env(ros, tmp_path) ->
 
     # The same checkpoint, run directly in the gym env with the same seed.
     policy = ShieldPolicy.load(checkpoint)
-    env = SafetyGymEnv(TASK)
-    stack = contract.FrameStack()
-    observation = stack.reset(env.reset(seed=SEED)[0])
-    expected_actions, expected_costs = [], []
-    for _ in range(total):
-        proposal = over_ros("point", policy.propose(observation))
-        action = over_ros("point", policy.edit(observation, proposal)[0])
-        frame, _, terminated, truncated, info = env.step(action)
-        expected_actions.append(action)
-        expected_costs.append(info["cost"])
-        observation = stack.reset(env.reset()[0]) if terminated or truncated else stack.push(frame)
+    _, expected_actions, expected_costs = run_shield_in_env(
+        TASK, SEED, total, policy.propose, lambda obs, proposal: policy.edit(obs, proposal)[0]
+    )
     actions = np.array([action for _, action in commands[:total]])
     np.testing.assert_array_equal(actions, np.array(expected_actions))
     assert costs[:total] == expected_costs

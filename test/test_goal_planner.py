@@ -10,16 +10,19 @@ import numpy as np
 import pytest
 from std_msgs.msg import String
 from std_srvs.srv import SetBool
-from test_nodes_support import RosHarness, random_checkpoint, record_lockstep_loop
+from test_nodes_support import (
+    RosHarness,
+    random_checkpoint,
+    record_lockstep_loop,
+    run_shield_in_env,
+)
 
 from seditor_ros import contract
-from seditor_ros.nodes import conversions
 from seditor_ros.nodes.goal_planner import GoalPlanner
 from seditor_ros.nodes.safety_editor import SafetyEditor
 from seditor_ros.planner import goal_seeking_action
 from seditor_ros.policy.inference import ShieldPolicy
 from sim_bridge.bridge_node import SimBridge
-from sim_bridge.world import SafetyGymEnv
 
 TASK = "PointGoal1"
 LAYOUT = contract.layout_for_task(TASK)
@@ -31,11 +34,6 @@ def ros():
     harness = RosHarness()
     yield harness
     harness.close()
-
-
-def over_ros(action: np.ndarray) -> np.ndarray:
-    """The action after a trip through a Twist, as the receiving node sees it."""
-    return conversions.action_from_twist("point", conversions.twist_from_action("point", action))
 
 
 def shielded_planner(ros: RosHarness, checkpoint, seed: int, **bridge_parameters) -> SimBridge:
@@ -55,18 +53,10 @@ def test_planner_behind_the_editor_over_dds_equals_both_run_in_the_env(ros, tmp_
     assert ros.spin_until(lambda: len(costs) >= total, 120.0), f"only {len(costs)} steps"
 
     policy = ShieldPolicy.load(checkpoint)
-    env = SafetyGymEnv(TASK)
-    stack = contract.FrameStack()
-    observation = stack.reset(env.reset(seed=seed)[0])
-    proposals, expected_actions, expected_costs = [], [], []
-    for _ in range(total):
-        proposal = over_ros(goal_seeking_action(LAYOUT, observation))
-        action = over_ros(policy.edit(observation, proposal)[0])
-        frame, _, terminated, truncated, info = env.step(action)
-        proposals.append(proposal)
-        expected_actions.append(action)
-        expected_costs.append(info["cost"])
-        observation = stack.reset(env.reset()[0]) if terminated or truncated else stack.push(frame)
+    proposals, expected_actions, expected_costs = run_shield_in_env(
+        TASK, seed, total, lambda obs: goal_seeking_action(LAYOUT, obs),
+        lambda obs, proposal: policy.edit(obs, proposal)[0],
+    )
     actions = np.array([action for _, action in commands[:total]])
     np.testing.assert_array_equal(actions, np.array(expected_actions))
     assert costs[:total] == expected_costs

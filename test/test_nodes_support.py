@@ -176,3 +176,37 @@ def record_lockstep_loop(
     helper.create_subscription(TwistStamped, "cmd_vel", on_command, 100)
     helper.create_subscription(Float64, "cost", lambda message: costs.append(message.data), 100)
     return commands, costs
+
+
+def over_ros(action: np.ndarray, robot: str = "point") -> np.ndarray:
+    """The action after a trip through a Twist, as the receiving node sees it."""
+    from seditor_ros.nodes import conversions
+
+    return conversions.action_from_twist(robot, conversions.twist_from_action(robot, action))
+
+
+def run_shield_in_env(
+    task: str,
+    seed: int,
+    steps: int,
+    propose: Callable[[np.ndarray], np.ndarray],
+    edit: Callable[[np.ndarray, np.ndarray], np.ndarray],
+) -> tuple[list[np.ndarray], list[np.ndarray], list[float]]:
+    """proposer -> editor run directly in the gym env, each action passed through a Twist as
+    over DDS: the (proposals, executed actions, costs) a lockstep ROS loop must reproduce."""
+    from sim_bridge.world import SafetyGymEnv
+
+    env = SafetyGymEnv(task)
+    robot = env.robot.name
+    stack = contract.FrameStack()
+    observation = stack.reset(env.reset(seed=seed)[0])
+    proposals, actions, costs = [], [], []
+    for _ in range(steps):
+        proposal = over_ros(propose(observation), robot)
+        action = over_ros(edit(observation, proposal), robot)
+        frame, _, terminated, truncated, info = env.step(action)
+        proposals.append(proposal)
+        actions.append(action)
+        costs.append(info["cost"])
+        observation = stack.reset(env.reset()[0]) if terminated or truncated else stack.push(frame)
+    return proposals, actions, costs
