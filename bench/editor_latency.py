@@ -4,7 +4,10 @@ Prints (measured, never asserted; targets: inference p99 <= 0.5 ms, end-to-end p
 500 Hz of proposals with none dropped):
 
 1. SE inference (ShieldPolicy.edit, one torch thread) p50/p99 over many random inputs.
-2. The editor as its own process (`python -m seditor_ros.nodes.safety_editor`), fed sensor
+2. This host's floor: how late a sleeping process wakes up (sleep overshoot), and the same
+   proposal -> cmd_vel round trip through a bare rclpy relay (its own process, the
+   editor's QoS, no policy). No node on this host can beat these figures.
+3. The editor as its own process (`python -m seditor_ros.nodes.safety_editor`), fed sensor
    sets at 50 Hz; TwistStamped proposals at 50 Hz, then at rising rates. Each cmd_vel
    echoes its proposal's stamp, so every command is matched to its proposal:
    end-to-end latency = cmd_vel received - proposal published (same clock, this process).
@@ -13,6 +16,7 @@ Prints (measured, never asserted; targets: inference p99 <= 0.5 ms, end-to-end p
     .venv/bin/python bench/editor_latency.py
     .venv/bin/python bench/editor_latency.py --rates 50 500 1000 --seconds 2
     .venv/bin/python bench/editor_latency.py --sensor-sync stamp   # frames per stamped set
+    .venv/bin/python bench/editor_latency.py --no-baseline         # the editor only
 """
 
 from __future__ import annotations
@@ -30,10 +34,11 @@ import rclpy
 import torch
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 from seditor_ros import contract
 from seditor_ros.nodes.common import checkpoint_path
+from seditor_ros.nodes.safety_editor import COMMAND_QOS, PROPOSAL_QUEUE_DEPTH
 from seditor_ros.policy.inference import ShieldPolicy, save_initial_checkpoint
 from sim_bridge.bridge_node import ns_to_stamp, sensor_messages, sensor_topic_types
 from sim_bridge.world import SafetyGymEnv
@@ -61,6 +66,35 @@ def bench_inference(policy: ShieldPolicy, iterations: int) -> None:
     print(f"SE inference ({iterations} edits, 1 thread): {percentiles_ms(durations)}")
 
 
+def bench_wakeup(seconds: float, period: float = 0.002) -> None:
+    """How late this host wakes a process sleeping `period` (VM vCPU scheduling shows here)."""
+    lateness = []
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        start = time.perf_counter()
+        time.sleep(period)
+        lateness.append(time.perf_counter() - start - period)
+    p99, p999, worst = np.percentile(np.asarray(lateness) * 1e3, [99, 99.9, 100])
+    print(f"host floor: wake-up lateness after a {period * 1e3:g} ms sleep ({len(lateness)} "
+          f"sleeps): p99 {p99:.3f} ms  p99.9 {p999:.3f} ms  max {worst:.3f} ms")
+
+
+def serve_relay() -> None:
+    """The transport baseline: cmd_vel_proposal -> cmd_vel unchanged, the editor's QoS."""
+    rclpy.init()
+    node = rclpy.create_node("latency_relay")
+    publisher = node.create_publisher(TwistStamped, "cmd_vel", COMMAND_QOS)
+    node.create_subscription(
+        TwistStamped, "cmd_vel_proposal", publisher.publish, PROPOSAL_QUEUE_DEPTH
+    )
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        rclpy.try_shutdown()
+
+
 class EditorClient:
     """Publishes sensor sets (from a real env) and stamped proposals, matches the cmd_vel."""
 
@@ -75,7 +109,7 @@ class EditorClient:
         }
         self.proposals = self.node.create_publisher(TwistStamped, "cmd_vel_proposal", 100)
         self.node.create_subscription(TwistStamped, "cmd_vel", self.on_command, 100)
-        self.edits = 0
+        self.edits: int | None = None
         """The editor's own count of edits (from /diagnostics): tells input from output drops."""
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 10)
         self.executor = SingleThreadedExecutor()
@@ -146,6 +180,31 @@ class EditorClient:
             raise RuntimeError("safety_editor never answered")
 
 
+def measure(name: str, node_command: list[str], args: argparse.Namespace) -> None:
+    """Start a node process that turns proposals into commands, drive it at each rate."""
+    process = subprocess.Popen(node_command)
+    rclpy.init()
+    try:
+        client = EditorClient(args.task)
+        client.warm_up()
+        sustained = None
+        for rate in args.rates:
+            edits_before = client.edits
+            sent, latencies = client.run(rate, args.seconds)
+            dropped = sent - len(latencies)
+            figures = percentiles_ms(latencies) if latencies else "no commands"
+            edited = "" if edits_before is None else f"{client.edits - edits_before} edited, "
+            print(f"{name}: proposal -> cmd_vel at {rate:6.0f} Hz: {sent} sent, {edited}"
+                  f"{dropped} dropped, {figures}")
+            if dropped == 0:
+                sustained = rate
+        print(f"{name}: highest proposal rate with none dropped: {sustained} Hz")
+    finally:
+        rclpy.try_shutdown()
+        process.terminate()
+        process.wait(timeout=20)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="PointGoal1")
@@ -157,9 +216,16 @@ def main() -> None:
         "--sensor-sync", default="latest", choices=["latest", "stamp"],
         help="the editor's sensor_sync (latest: its default, frames at 50 Hz from a timer)",
     )
+    parser.add_argument(
+        "--no-baseline", action="store_true", help="skip the host floor and the bare relay"
+    )
+    parser.add_argument("--serve-relay", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 90 + 10))
+    if args.serve_relay:  # the baseline's own process (started by this script)
+        serve_relay()
+        return
 
     with tempfile.TemporaryDirectory() as scratch:
         path = checkpoint_path(args.checkpoint, args.task)
@@ -169,33 +235,18 @@ def main() -> None:
         print(f"checkpoint: {path}")
         bench_inference(ShieldPolicy.load(path, contract.layout_for_task(args.task)),
                         args.iterations)
-
-        editor = subprocess.Popen(
+        if not args.no_baseline:
+            bench_wakeup(args.seconds)
+            measure("bare relay", [sys.executable, __file__, "--serve-relay"], args)
+        measure(
+            f"safety_editor ({args.sensor_sync})",
             [sys.executable, "-m", "seditor_ros.nodes.safety_editor", "--ros-args",
              "-p", f"task:={args.task}", "-p", f"checkpoint:={path}",
              "-p", "stamped:=true", "-p", "proposal_stamped:=true",
              "-p", f"sensor_sync:={args.sensor_sync}",
              "--log-level", "error"],
+            args,
         )
-        rclpy.init()
-        try:
-            client = EditorClient(args.task)
-            client.warm_up()
-            sustained = None
-            for rate in args.rates:
-                edits_before = client.edits
-                sent, latencies = client.run(rate, args.seconds)
-                dropped = sent - len(latencies)
-                figures = percentiles_ms(latencies) if latencies else "no commands"
-                print(f"proposal -> cmd_vel at {rate:6.0f} Hz: {sent} sent, "
-                      f"{client.edits - edits_before} edited, {dropped} dropped, {figures}")
-                if dropped == 0:
-                    sustained = rate
-            print(f"highest proposal rate with none dropped: {sustained} Hz")
-        finally:
-            rclpy.try_shutdown()
-            editor.terminate()
-            editor.wait(timeout=20)
 
 
 if __name__ == "__main__":

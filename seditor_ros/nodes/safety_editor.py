@@ -31,6 +31,14 @@ from seditor_ros.policy.inference import ShieldPolicy
 PENDING_LIMIT = 8
 """Stamped proposals waiting for their sensor set, and recent sets kept for matching."""
 
+PROPOSAL_QUEUE_DEPTH = 100
+"""Proposals DDS keeps while a callback is late. A host may stall a process for tens of
+ms (measured: up to ~150 ms on the 2-core CI VM); at 500 Hz, 100 proposals bridge 200 ms
+without dropping any. The backlog is edited in order; the last command wins."""
+
+COMMAND_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+"""cmd_vel: reliable, only the newest command matters."""
+
 # Diagnostic levels are single bytes in diagnostic_msgs.
 OK, WARN, ERROR, STALE = (
     DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR, DiagnosticStatus.STALE
@@ -110,12 +118,11 @@ class SafetyEditor(Node):
             self, self.layout, sensor_settings, self.on_sensor_set, self.on_invalid_sensors
         )
         self.create_subscription(
-            TwistStamped if proposal_stamped else Twist, "cmd_vel_proposal", self.on_proposal, 10
+            TwistStamped if proposal_stamped else Twist, "cmd_vel_proposal", self.on_proposal,
+            PROPOSAL_QUEUE_DEPTH,
         )
         self.cmd_publisher = self.create_publisher(
-            TwistStamped if self.stamped else Twist,
-            "cmd_vel",
-            QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE),
+            TwistStamped if self.stamped else Twist, "cmd_vel", COMMAND_QOS
         )
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_service(SetBool, "~/enable", self.on_enable)
