@@ -26,13 +26,6 @@ STAMPED_TOPICS = {
 }
 
 
-@pytest.fixture
-def ros():
-    harness = RosHarness()
-    yield harness
-    harness.close()
-
-
 class Recorder:
     """Subscribes a helper node to topics and keeps every message, per topic."""
 

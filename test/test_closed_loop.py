@@ -5,10 +5,8 @@ safety_editor gives the same actions and costs as the same checkpoint run in the
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from geometry_msgs.msg import Twist
 from test_nodes_support import (
-    RosHarness,
     over_ros,
     random_checkpoint,
     record_lockstep_loop,
@@ -25,13 +23,6 @@ from sim_bridge.world import EPISODE_STEPS, SafetyGymEnv
 
 TASK = "PointGoal1"
 SEED = 3
-
-
-@pytest.fixture
-def ros():
-    harness = RosHarness()
-    yield harness
-    harness.close()
 
 
 def test_editor_observation_equals_the_env_stack_over_200_steps(ros, tmp_path) -> None:

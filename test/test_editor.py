@@ -17,7 +17,7 @@ from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import Log
 from rclpy.exceptions import InvalidParameterValueException
 from std_srvs.srv import SetBool
-from test_nodes_support import RosHarness, SensorSource, random_checkpoint, random_readings
+from test_nodes_support import RosHarness, SensorSource, random_readings
 
 from seditor_ros import contract
 from seditor_ros.nodes.safety_editor import SafetyEditor
@@ -26,18 +26,6 @@ from seditor_ros.policy.inference import ShieldPolicy, save_initial_checkpoint
 
 LAYOUT = contract.layout_for_task("PointGoal1")
 PROPOSAL = (0.5, 0.6)  # m/s, rad/s
-
-
-@pytest.fixture
-def ros():
-    harness = RosHarness()
-    yield harness
-    harness.close()
-
-
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory) -> Path:
-    return random_checkpoint(tmp_path_factory.mktemp("checkpoints"))
 
 
 class EditorLoop:

@@ -7,10 +7,9 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
-import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist, Vector3
-from test_nodes_support import RosHarness, random_checkpoint, random_readings
+from test_nodes_support import RosHarness, random_readings
 
 from seditor_ros import contract
 from seditor_ros.nodes.goal_planner import GoalPlanner
@@ -22,18 +21,6 @@ from sim_bridge.bridge_node import SimBridge, ns_to_stamp, sensor_messages, sens
 LAYOUT = contract.layout_for_task("PointGoal1")
 IMU_TOPICS = ("imu", "odom", "magnetic_field")
 SCAN_TOPICS = tuple(f"scan/{group}" for group in LAYOUT.groups)
-
-
-@pytest.fixture
-def ros():
-    harness = RosHarness()
-    yield harness
-    harness.close()
-
-
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory):
-    return random_checkpoint(tmp_path_factory.mktemp("checkpoints"))
 
 
 def test_realtime_bridge_with_latest_sync_is_edited_not_failing_safe(ros, checkpoint) -> None:

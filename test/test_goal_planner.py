@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pytest
 from std_msgs.msg import String
 from std_srvs.srv import SetBool
 from test_nodes_support import (
@@ -27,13 +26,6 @@ from sim_bridge.bridge_node import SimBridge
 TASK = "PointGoal1"
 LAYOUT = contract.layout_for_task(TASK)
 LOCKSTEP = {"task": TASK, "sensor_sync": "stamp", "stamped": True}
-
-
-@pytest.fixture
-def ros():
-    harness = RosHarness()
-    yield harness
-    harness.close()
 
 
 def shielded_planner(ros: RosHarness, checkpoint, seed: int, **bridge_parameters) -> SimBridge:
