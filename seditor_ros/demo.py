@@ -7,7 +7,7 @@ through sim_bridge -> proposer -> safety_editor over DDS in one process:
     (c) goal_planner + editor    (d) goal_planner alone
 
 and prints success rate, violations per 1,000 steps and mean episode length side by side,
-then writes a GIF of one shielded episode. The checkpoint is models/<task>.safetensors;
+then writes a GIF of one shielded planner episode. The checkpoint is models/<task>.safetensors;
 without it a freshly initialised (untrained) one stands in, with a loud note.
 """
 
@@ -124,8 +124,8 @@ def main(argv: list[str] | None = None) -> int:
         max_steps = args.max_steps if args.max_steps is not None else (
             0 if trained else FALLBACK_MAX_STEPS
         )
-        # Untrained, the UM stands still: the planner's shielded episode shows more.
-        gif_configuration = CONFIGURATIONS[0] if trained else CONFIGURATIONS[2]
+        # The planner drives straight at hazards: its shielded episode shows the edits.
+        gif_configuration = CONFIGURATIONS[2]
         deadline = started + args.time_limit
         results = []
         rclpy.init()
