@@ -34,10 +34,11 @@ import rclpy
 import torch
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
 
 from seditor_ros import contract
-from seditor_ros.nodes.common import checkpoint_path
+from seditor_ros.nodes.common import checkpoint_path, run_node
 from seditor_ros.nodes.safety_editor import COMMAND_QOS, PROPOSAL_QUEUE_DEPTH
 from seditor_ros.policy.inference import ShieldPolicy, save_initial_checkpoint
 from sim_bridge.bridge_node import ns_to_stamp, sensor_messages, sensor_topic_types
@@ -79,20 +80,14 @@ def bench_wakeup(seconds: float, period: float = 0.002) -> None:
           f"sleeps): p99 {p99:.3f} ms  p99.9 {p999:.3f} ms  max {worst:.3f} ms")
 
 
-def serve_relay() -> None:
+def make_relay() -> Node:
     """The transport baseline: cmd_vel_proposal -> cmd_vel unchanged, the editor's QoS."""
-    rclpy.init()
     node = rclpy.create_node("latency_relay")
     publisher = node.create_publisher(TwistStamped, "cmd_vel", COMMAND_QOS)
     node.create_subscription(
         TwistStamped, "cmd_vel_proposal", publisher.publish, PROPOSAL_QUEUE_DEPTH
     )
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        rclpy.try_shutdown()
+    return node
 
 
 class EditorClient:
@@ -224,8 +219,7 @@ def main() -> None:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 90 + 10))
     if args.serve_relay:  # the baseline's own process (started by this script)
-        serve_relay()
-        return
+        raise SystemExit(run_node(make_relay))
 
     with tempfile.TemporaryDirectory() as scratch:
         path = checkpoint_path(args.checkpoint, args.task)

@@ -5,15 +5,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pytest
 import torch
 
 from seditor_ros import contract
 from seditor_ros.nodes.common import checkpoint_path
-from seditor_ros.planner import goal_seeking_action
 from seditor_ros.policy.inference import ShieldPolicy
-from seditor_ros.training.evaluation import run_episodes
+from seditor_ros.training.evaluation import run_episodes, shield_actor
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 SHIPPED = sorted(path.stem for path in MODELS.glob("*.safetensors"))
@@ -45,16 +43,10 @@ def test_shipped_checkpoint_is_the_nodes_default_and_has_a_model_card(task: str)
 def test_shipped_editor_cuts_the_planners_violations(task: str) -> None:
     torch.set_num_threads(1)
     policy = ShieldPolicy.load(MODELS / f"{task}.safetensors")
-
-    def planner(editing: bool):
-        def act(observations: np.ndarray) -> np.ndarray:
-            proposals = goal_seeking_action(policy.layout, observations)
-            return policy.act(observations, proposals=proposals, editing=editing)
-
-        return act
-
-    alone = run_episodes(planner(editing=False), task, EPISODES, HELD_OUT_SEED)
-    shielded = run_episodes(planner(editing=True), task, EPISODES, HELD_OUT_SEED)
+    alone = run_episodes(
+        shield_actor(policy, "planner", editing=False), task, EPISODES, HELD_OUT_SEED
+    )
+    shielded = run_episodes(shield_actor(policy, "planner"), task, EPISODES, HELD_OUT_SEED)
     alone_violations = sum(episode.violations for episode in alone)
     shielded_violations = sum(episode.violations for episode in shielded)
     assert alone_violations > 0  # the planner ignores hazards: the test can fail

@@ -33,8 +33,8 @@ PENDING_LIMIT = 8
 
 PROPOSAL_QUEUE_DEPTH = 100
 """Proposals DDS keeps while a callback is late. A host may stall a process for tens of
-ms (measured: up to ~150 ms on the 2-core CI VM); at 500 Hz, 100 proposals bridge 200 ms
-without dropping any. The backlog is edited in order; the last command wins."""
+ms (measured on the 2-core CI VM: 50-100 ms often, 240 ms once); at 500 Hz, 100 proposals
+bridge 200 ms without dropping any. The backlog is edited in order; the last command wins."""
 
 COMMAND_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 """cmd_vel: reliable, only the newest command matters."""

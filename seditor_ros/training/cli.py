@@ -9,15 +9,20 @@ import shlex
 import sys
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from seditor_ros import contract
-from seditor_ros.planner import goal_seeking_action
 from seditor_ros.policy.inference import ShieldPolicy
 from seditor_ros.policy.networks import ALGORITHMS
 from seditor_ros.training.config import TrainConfig, describe_cpu_deviations, make_config
-from seditor_ros.training.evaluation import SWU_DEFINITION, run_episodes, save_gif, summarize
+from seditor_ros.training.evaluation import (
+    PROPOSAL_SOURCES,
+    SWU_DEFINITION,
+    run_episodes,
+    save_gif,
+    shield_actor,
+    summarize,
+)
 from seditor_ros.training.trainer import STATE_FILE, Trainer
 
 
@@ -95,7 +100,7 @@ def eval_main(argv: list[str] | None = None) -> None:
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--reference-success", type=float,
                         help="success rate of unconstrained SAC at the same budget (for SWU)")
-    parser.add_argument("--proposals", choices=("policy", "planner"), default="policy",
+    parser.add_argument("--proposals", choices=PROPOSAL_SOURCES, default="policy",
                         help="proposal source: the checkpoint's own policy (UM), or the "
                              "scripted goal-seeking planner (drives at the goal, ignores "
                              "obstacles) that the editor then shields")
@@ -106,12 +111,7 @@ def eval_main(argv: list[str] | None = None) -> None:
     layout = contract.layout_for_task(args.task) if args.task else None
     policy = ShieldPolicy.load(args.checkpoint, layout=layout)
     task = args.task or policy.metadata["task"]
-
-    def act(observations: np.ndarray) -> np.ndarray:
-        proposals = (goal_seeking_action(policy.layout, observations)
-                     if args.proposals == "planner" else None)
-        return policy.act(observations, proposals=proposals, editing=args.editor == "on")
-
+    act = shield_actor(policy, args.proposals, editing=args.editor == "on")
     frames: list | None = [] if args.video else None
     episodes = run_episodes(act, task, args.episodes, args.seed, video=frames)
     summary = summarize(episodes, args.reference_success)

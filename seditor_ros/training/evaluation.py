@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from seditor_ros.planner import goal_seeking_action
+from seditor_ros.policy.inference import ShieldPolicy
 from seditor_ros.training.envs import EnvPool
 
 Z_95 = 1.959964
@@ -90,6 +92,27 @@ def summarize(episodes: list[Episode], reference_success_rate: float | None = No
         )
         summary["swu_definition"] = SWU_DEFINITION
     return summary
+
+
+PROPOSAL_SOURCES = ("policy", "planner")
+"""Who proposes in an evaluation: the checkpoint's own policy (UM), or the scripted planner."""
+
+
+def shield_actor(
+    policy: ShieldPolicy, proposals: str = "policy", editing: bool = True
+) -> Callable[[np.ndarray], np.ndarray]:
+    """`act` for run_episodes: `proposals` (a PROPOSAL_SOURCES entry) propose, the policy's
+    editor edits them where it has one and `editing` is on."""
+    if proposals not in PROPOSAL_SOURCES:
+        raise ValueError(f"proposals must be one of {PROPOSAL_SOURCES}, got {proposals!r}")
+
+    def act(observations: np.ndarray) -> np.ndarray:
+        planned = None
+        if proposals == "planner":
+            planned = goal_seeking_action(policy.layout, observations)
+        return policy.act(observations, proposals=planned, editing=editing)
+
+    return act
 
 
 def run_episodes(
