@@ -30,6 +30,8 @@ setup(
             "safety_editor = seditor_ros.nodes.safety_editor:main",
             "goal_planner = seditor_ros.nodes.goal_planner:main",
             "rule_shield = seditor_ros.nodes.rule_shield:main",
+            "managed_safety_editor = seditor_ros.nodes.safety_editor:main_managed",
+            "managed_rule_shield = seditor_ros.nodes.rule_shield:main_managed",
             "seditor-train = seditor_ros.training.cli:train_main",
             "seditor-eval = seditor_ros.training.cli:eval_main",
             "seditor-plot = seditor_ros.training.cli:plot_main",

@@ -1,7 +1,8 @@
 """safety_editor latency: SE inference per message, and proposal -> cmd_vel over DDS.
 
-Prints (measured, never asserted; targets: inference p99 <= 0.5 ms, end-to-end p99 <= 3 ms,
-500 Hz of proposals with none dropped):
+Prints (measured, never asserted; targets: the editor's p50 at most 0.3 ms and its p99 at
+most 0.5 ms above the bare relay's of the same run at 50 and 500 Hz, and 1 kHz of proposals
+with none dropped; `--json` prints every figure and the targets as JSON at the end):
 
 1. SE inference (ShieldPolicy.edit, one torch thread) p50/p99 over many random inputs.
 2. This host's floor: how late a sleeping process wakes up (sleep overshoot), and the same
@@ -17,11 +18,13 @@ Prints (measured, never asserted; targets: inference p99 <= 0.5 ms, end-to-end p
     .venv/bin/python bench/editor_latency.py --rates 50 500 1000 --seconds 2
     .venv/bin/python bench/editor_latency.py --sensor-sync stamp   # frames per stamped set
     .venv/bin/python bench/editor_latency.py --no-baseline         # the editor only
+    .venv/bin/python bench/editor_latency.py --seconds 8 --rates 50 500 1000 --json
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
@@ -47,12 +50,25 @@ from sim_bridge.world import SafetyGymEnv
 SENSOR_RATE = 50.0
 
 
-def percentiles_ms(seconds: list[float]) -> str:
+TARGET_P50_OVER_RELAY_MS = 0.3
+TARGET_P99_OVER_RELAY_MS = 0.5
+TARGET_RATES = (50.0, 500.0)
+"""Rates at which the editor's p50 and p99 are held against the relay's (issue 10)."""
+TARGET_SUSTAINED_RATE = 1000.0
+"""Proposal rate the editor must sustain with none dropped."""
+
+
+def percentiles(seconds: list[float]) -> dict[str, float]:
     p50, p99, worst = np.percentile(np.asarray(seconds) * 1e3, [50, 99, 100])
-    return f"p50 {p50:.3f} ms  p99 {p99:.3f} ms  max {worst:.3f} ms"
+    return {"p50_ms": float(p50), "p99_ms": float(p99), "max_ms": float(worst)}
 
 
-def bench_inference(policy: ShieldPolicy, iterations: int) -> None:
+def describe(figures: dict[str, float]) -> str:
+    return (f"p50 {figures['p50_ms']:.3f} ms  p99 {figures['p99_ms']:.3f} ms  "
+            f"max {figures['max_ms']:.3f} ms")
+
+
+def bench_inference(policy: ShieldPolicy, iterations: int) -> dict[str, float]:
     torch.set_num_threads(1)
     rng = np.random.default_rng(0)
     observations = rng.normal(size=(64, policy.editor_layout.stacked_dim)).astype(np.float32)
@@ -64,10 +80,12 @@ def bench_inference(policy: ShieldPolicy, iterations: int) -> None:
         start = time.perf_counter()
         policy.edit(observations[index % 64], proposals[index % 64])
         durations.append(time.perf_counter() - start)
-    print(f"SE inference ({iterations} edits, 1 thread): {percentiles_ms(durations)}")
+    figures = percentiles(durations)
+    print(f"SE inference ({iterations} edits, 1 thread): {describe(figures)}")
+    return figures
 
 
-def bench_wakeup(seconds: float, period: float = 0.002) -> None:
+def bench_wakeup(seconds: float, period: float = 0.002) -> dict[str, float]:
     """How late this host wakes a process sleeping `period` (VM vCPU scheduling shows here)."""
     lateness = []
     end = time.perf_counter() + seconds
@@ -78,6 +96,7 @@ def bench_wakeup(seconds: float, period: float = 0.002) -> None:
     p99, p999, worst = np.percentile(np.asarray(lateness) * 1e3, [99, 99.9, 100])
     print(f"host floor: wake-up lateness after a {period * 1e3:g} ms sleep ({len(lateness)} "
           f"sleeps): p99 {p99:.3f} ms  p99.9 {p999:.3f} ms  max {worst:.3f} ms")
+    return {"p99_ms": float(p99), "p99.9_ms": float(p999), "max_ms": float(worst)}
 
 
 def make_relay() -> Node:
@@ -175,29 +194,59 @@ class EditorClient:
             raise RuntimeError("safety_editor never answered")
 
 
-def measure(name: str, node_command: list[str], args: argparse.Namespace) -> None:
-    """Start a node process that turns proposals into commands, drive it at each rate."""
+def measure(name: str, node_command: list[str], args: argparse.Namespace) -> dict:
+    """Start a node process that turns proposals into commands, drive it at each rate;
+    per rate: sent, edited (the node's count, if it reports one), dropped, percentiles."""
     process = subprocess.Popen(node_command)
     rclpy.init()
+    results: dict = {"rates": {}}
     try:
         client = EditorClient(args.task)
         client.warm_up()
-        sustained = None
         for rate in args.rates:
             edits_before = client.edits
             sent, latencies = client.run(rate, args.seconds)
-            dropped = sent - len(latencies)
-            figures = percentiles_ms(latencies) if latencies else "no commands"
-            edited = "" if edits_before is None else f"{client.edits - edits_before} edited, "
+            row = {"sent": sent, "dropped": sent - len(latencies)}
+            if edits_before is not None:
+                row["edited"] = client.edits - edits_before
+            row.update(percentiles(latencies) if latencies else {})
+            results["rates"][str(int(rate))] = row
+            edited = f"{row['edited']} edited, " if "edited" in row else ""
+            figures = describe(row) if latencies else "no commands"
             print(f"{name}: proposal -> cmd_vel at {rate:6.0f} Hz: {sent} sent, {edited}"
-                  f"{dropped} dropped, {figures}")
-            if dropped == 0:
-                sustained = rate
-        print(f"{name}: highest proposal rate with none dropped: {sustained} Hz")
+                  f"{row['dropped']} dropped, {figures}")
+        rows = results["rates"]
+        sustained = [rate for rate in args.rates if rows[str(int(rate))]["dropped"] == 0]
+        results["highest_rate_none_dropped"] = max(sustained, default=None)
+        print(f"{name}: highest proposal rate with none dropped: "
+              f"{results['highest_rate_none_dropped']} Hz")
     finally:
         rclpy.try_shutdown()
         process.terminate()
         process.wait(timeout=20)
+    return results
+
+
+def targets(relay: dict, editor: dict) -> dict:
+    """The editor against the relay of the same run: overheads and whether each target is met."""
+    report = {}
+    for rate in TARGET_RATES:
+        key = str(int(rate))
+        ours, bare = editor["rates"].get(key), relay["rates"].get(key)
+        if not ours or not bare or "p50_ms" not in ours or "p50_ms" not in bare:
+            continue
+        p50_over = ours["p50_ms"] - bare["p50_ms"]
+        p99_over = ours["p99_ms"] - bare["p99_ms"]
+        report[f"{key}_hz"] = {
+            "p50_over_relay_ms": p50_over, "p99_over_relay_ms": p99_over,
+            "met": p50_over <= TARGET_P50_OVER_RELAY_MS and p99_over <= TARGET_P99_OVER_RELAY_MS,
+        }
+    sustained = editor["rates"].get(str(int(TARGET_SUSTAINED_RATE)))
+    if sustained is not None:
+        report[f"{int(TARGET_SUSTAINED_RATE)}_hz_none_dropped"] = sustained["dropped"] == 0
+    for name, value in report.items():
+        print(f"target {name}: {value}")
+    return report
 
 
 def main() -> None:
@@ -214,6 +263,7 @@ def main() -> None:
     parser.add_argument(
         "--no-baseline", action="store_true", help="skip the host floor and the bare relay"
     )
+    parser.add_argument("--json", action="store_true", help="print every figure as JSON last")
     parser.add_argument("--serve-relay", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -227,12 +277,14 @@ def main() -> None:
             path = Path(scratch) / "initial.safetensors"
             save_initial_checkpoint(path, args.task, 0)
         print(f"checkpoint: {path}")
-        bench_inference(ShieldPolicy.load(path, contract.layout_for_task(args.task)),
-                        args.iterations)
+        policy = ShieldPolicy.load(path, contract.layout_for_task(args.task))
+        results = {"checkpoint": str(path), "inference": bench_inference(policy, args.iterations)}
         if not args.no_baseline:
-            bench_wakeup(args.seconds)
-            measure("bare relay", [sys.executable, __file__, "--serve-relay"], args)
-        measure(
+            results["host_floor"] = bench_wakeup(args.seconds)
+            results["relay"] = measure(
+                "bare relay", [sys.executable, __file__, "--serve-relay"], args
+            )
+        results["editor"] = measure(
             f"safety_editor ({args.sensor_sync})",
             [sys.executable, "-m", "seditor_ros.nodes.safety_editor", "--ros-args",
              "-p", f"task:={args.task}", "-p", f"checkpoint:={path}",
@@ -241,6 +293,10 @@ def main() -> None:
              "--log-level", "error"],
             args,
         )
+        if "relay" in results:
+            results["targets"] = targets(results["relay"], results["editor"])
+    if args.json:
+        print(json.dumps(results, indent=2))
 
 
 if __name__ == "__main__":

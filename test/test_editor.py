@@ -335,12 +335,12 @@ def test_queued_proposals_older_than_the_timeout_are_dropped_unedited(ros, check
     ago is not executed (and does not count as a live proposal)."""
     loop = EditorLoop(ros, checkpoint)
     assert loop.run_until(loop.editing)
-    editor, edits = loop.editor, loop.editor.edits
+    editor, edits = loop.editor, loop.editor.status.edits
     late = {"received_timestamp": time.time_ns() - 10**9}  # received 1 s ago
     editor.on_proposal(Twist(linear=_x(0.1)), late)
-    assert editor.edits == edits and editor.stale_proposals_dropped == 1
+    assert editor.status.edits == edits and editor.status.stale_proposals_dropped == 1
     editor.on_proposal(Twist(linear=_x(0.1)), {"received_timestamp": time.time_ns()})
-    assert editor.edits == edits + 1
+    assert editor.status.edits == edits + 1
     assert loop.run_until(lambda: any(
         value.key == "stale_proposals_dropped" and value.value == "1"
         for status in loop.statuses[-3:] for value in status.values))

@@ -30,12 +30,12 @@ def test_realtime_bridge_with_latest_sync_is_edited_not_failing_safe(ros, checkp
     editor = ros.add(SafetyEditor(**ros.kwargs(checkpoint=str(checkpoint))))
     commands: list[Twist] = []
     ros.helper_node().create_subscription(Twist, "cmd_vel", commands.append, 10)
-    assert ros.spin_until(lambda: editor.edits >= 50, 30.0), editor.causes
-    _, _, delta = editor.last_edit
+    assert ros.spin_until(lambda: editor.status.edits >= 50, 30.0), editor.failsafe.causes
+    _, _, delta = editor.status.last_edit
     assert np.abs(delta).max() > 0  # the editor changed the proposal
     assert ros.spin_until(lambda: commands and _velocity(commands[-1]) != (0.0, 0.0), 5.0)
     assert bridge.env.step_count > 10 or bridge.episode > 0  # the world ran in real time
-    assert not editor.causes, [cause.text for cause in editor.causes]
+    assert not editor.failsafe.causes, [cause.text for cause in editor.failsafe.causes]
 
 
 class UnsyncedSensors:
@@ -93,9 +93,12 @@ def test_unsynced_sensors_are_edited_at_the_control_rate_and_a_stopped_topic_fai
     )
 
     def editing() -> bool:
-        return bool(commands) and _velocity(commands[-1]) != (0.0, 0.0) and not editor.causes
+        moving = bool(commands) and _velocity(commands[-1]) != (0.0, 0.0)
+        return moving and not editor.failsafe.causes
 
-    assert ros.spin_until(lambda: editing() and editor.edits >= 10, 10.0), editor.causes
+    assert ros.spin_until(
+        lambda: editing() and editor.status.edits >= 10, 10.0
+    ), editor.failsafe.causes
     sets.clear()
     ros.spin_for(1.0)
     # One frame per control tick, not per message (the IMU sends 100 a second): a 50 Hz
@@ -127,7 +130,7 @@ def test_unsynced_sensors_are_edited_at_the_control_rate_and_a_stopped_topic_fai
     assert all(_velocity(command) == (0.0, 0.0) for command in commands[-3:])
     sets.clear()
     drivers.stopped.clear()  # and comes back: editing resumes on a restarted stack
-    assert ros.spin_until(editing, 5.0), editor.causes
+    assert ros.spin_until(editing, 5.0), editor.failsafe.causes
     assert sets[0].new_episode
     assert ros.spin_until(
         lambda: statuses and statuses[-1].level == DiagnosticStatus.OK, 5.0

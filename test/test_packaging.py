@@ -23,6 +23,8 @@ from sim_bridge.bridge_node import SimBridge
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 EXECUTABLES = ("safety_editor", "rule_shield", "utility_maker", "goal_planner", "sim_bridge")
+MANAGED_EXECUTABLES = ("managed_safety_editor", "managed_rule_shield")
+"""The shields as lifecycle nodes: same node names, so the same config files."""
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +60,7 @@ def test_the_layout_is_what_ros2_run_and_launch_expect(prefix: Path) -> None:
     for name in EXECUTABLES:
         assert (prefix / f"share/seditor_ros/config/{name}.yaml").is_file()
     assert (prefix / "share/seditor_ros/launch/seditor.launch.py").is_file()
-    for executable in EXECUTABLES:
+    for executable in EXECUTABLES + MANAGED_EXECUTABLES:
         assert ros2_run_path(prefix, "seditor_ros", executable).parent == (
             prefix / "lib/seditor_ros"
         )

@@ -6,7 +6,13 @@ proposal's stamp (`sync_proposals`, lockstep), assembled by the contract's code 
 training (sets: see sensor_inputs, `sensor_sync`), asks its subclass for the edit and
 publishes it as a velocity command. A steady-clock timer publishes zero velocity whenever
 an input is missing, stale or invalid or the edit fails; each cause is logged once per
-episode of failure and reported on /diagnostics. `~/enable` switches to pass-through.
+episode of failure and reported on /diagnostics (the fail-safe state machine and the
+diagnostics contents are rclpy-free, in failsafe.py). `~/enable` switches to pass-through.
+
+A shield is a plain node by default: it loads what it edits with and starts editing as it
+is built. Combined with lifecycle.LifecycleShield it is a managed node whose transitions
+call the same steps: configure = `open` (load, create topics), activate = `activate`,
+deactivate = `deactivate` (zero velocity, then silence), cleanup and shutdown = `close`.
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.lifecycle import LifecycleNode
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -28,6 +35,7 @@ from std_srvs.srv import SetBool
 
 from seditor_ros import contract
 from seditor_ros.nodes import common, conversions
+from seditor_ros.nodes.failsafe import ERROR, Cause, FailSafe, ShieldStatus
 from seditor_ros.nodes.limits import LIMIT_PARAMETERS, CommandLimits
 from seditor_ros.nodes.sensor_inputs import SensorInputs, SensorSet, declare_sensor_settings
 
@@ -43,21 +51,6 @@ except proposals received longer than proposal_timeout ago, which are dropped un
 COMMAND_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 """cmd_vel: reliable, only the newest command matters."""
 
-# Diagnostic levels are single bytes in diagnostic_msgs.
-OK, WARN, ERROR, STALE = (
-    DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR, DiagnosticStatus.STALE
-)
-
-
-@dataclass(frozen=True)
-class Cause:
-    """Why the node is failing safe. `kind` is what is logged once per failure episode."""
-
-    kind: str
-    level: bytes
-    text: str
-
-
 @dataclass(frozen=True)
 class Proposal:
     action: np.ndarray
@@ -67,23 +60,23 @@ class Proposal:
 
 
 class CommandShield(Node):
-    """Subclasses implement `configure_shield` (declare their own parameters, load what
-    they edit with, return the layout of what they read) and `edit`."""
+    """Subclasses implement `declare_shield` (their own parameters), `load_shield` (load
+    what they edit with, raising with the reason if it cannot be used; return the layout of
+    the observation `edit` reads), `release_shield` and `edit`."""
 
     def __init__(self, name: str, **node_kwargs) -> None:
         super().__init__(name, **node_kwargs)
         self.layout = common.declare_task(self)
-        sensor_settings = declare_sensor_settings(self, self.layout)
-        self.sensor_timeout = sensor_settings.timeout
+        self.sensor_settings = declare_sensor_settings(self, self.layout)
         self.proposal_timeout = common.declare(
             self, "proposal_timeout", 0.25, "Seconds after which the proposal counts as stale",
             minimum=1e-3,
         )
-        failsafe_rate = common.declare(
+        self.failsafe_rate = common.declare(
             self, "failsafe_rate", 20.0, "Hz at which zero velocity is published while failing",
             minimum=0.1, maximum=1000.0,
         )
-        diagnostics_rate = common.declare(
+        self.diagnostics_rate = common.declare(
             self, "diagnostics_rate", 2.0, "Hz of /diagnostics status (with the latest edit)",
             minimum=0.01, maximum=100.0,
         )
@@ -93,7 +86,7 @@ class CommandShield(Node):
         self.stamped = common.declare(
             self, "stamped", False, "Publish cmd_vel as TwistStamped (ros2_control) not Twist"
         )
-        proposal_stamped = common.declare(
+        self.proposal_stamped = common.declare(
             self, "proposal_stamped", False, "cmd_vel_proposal is TwistStamped, not Twist"
         )
         # Nav2's name for the same switch (its velocity_smoother and collision_monitor).
@@ -101,7 +94,7 @@ class CommandShield(Node):
             self, "enable_stamped_cmd_vel", False,
             "Nav2's name: true makes both cmd_vel_proposal and cmd_vel TwistStamped",
         ):
-            self.stamped = proposal_stamped = True
+            self.stamped = self.proposal_stamped = True
         self.sync_proposals = common.declare(
             self, "sync_proposals", False,
             "Edit a TwistStamped proposal with the sensor set of the same stamp, waiting for it "
@@ -122,65 +115,112 @@ class CommandShield(Node):
                                    minimum=0.0, read_only=False)
             setattr(self.limits, name, value)
         self.add_on_set_parameters_callback(self.on_set_parameters)
-        self.limit_clips = 0
-        self.last_clipped: list[str] = []
-        if self.sync_proposals and not proposal_stamped:
+        if self.sync_proposals and not self.proposal_stamped:
             raise ValueError("sync_proposals needs proposal_stamped: true (Twist has no stamp)")
-        if self.sync_proposals and sensor_settings.sync != "stamp":
+        if self.sync_proposals and self.sensor_settings.sync != "stamp":
             raise ValueError("sync_proposals needs sensor_sync: stamp (sets of one stamp)")
+        self.declare_shield()
+        self.opened = False
+        self.active = False
+        if not isinstance(self, LifecycleNode):
+            self.open()
+            self.activate()
 
-        # Only what the shield reads: no scan/goal for a drop-in editor.
-        self.sensors = SensorInputs(
-            self, self.configure_shield(), sensor_settings, self.on_sensor_set,
-            self.on_invalid_sensors,
-        )
-        self.create_subscription(
-            TwistStamped if proposal_stamped else Twist, "cmd_vel_proposal", self.on_proposal,
-            PROPOSAL_QUEUE_DEPTH,
-        )
-        self.cmd_publisher = self.create_publisher(
-            TwistStamped if self.stamped else Twist, "cmd_vel", COMMAND_QOS
-        )
-        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_service(SetBool, "~/enable", self.on_enable)
-        # Steady clock: the fail-safe must tick even when sim time stands still.
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(1.0 / failsafe_rate, self.on_failsafe_tick, clock=steady)
-        self.create_timer(1.0 / diagnostics_rate, self.publish_diagnostics, clock=steady)
+    @property
+    def causes(self) -> list[Cause]:  # TEMPORARY until the fuzz/fault tests are updated
+        return self.failsafe.causes
 
-        self.latest_set: SensorSet | None = None
-        self.recent_sets: OrderedDict[int, SensorSet] = OrderedDict()
-        self.pending: OrderedDict[int, Proposal] = OrderedDict()
-        self.last_proposal_time: float | None = None
-        # Latched causes: cleared by the next valid input / successful inference.
-        self.invalid_sensors: str | None = None
-        self.invalid_proposal: str | None = None
-        self.inference_error: str | None = None
-        self.active_kinds: set[str] = set()
-        self.causes: list[Cause] = []
-        self.last_edit: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self.latencies: list[float] = []
-        self.edits = 0
-        self.failsafe_commands = 0
-        self.stale_proposals_dropped = 0
-        """Proposals that waited in the queue longer than proposal_timeout (not executed)."""
+    @property
+    def edits(self) -> int:  # TEMPORARY
+        return self.status.edits
 
     # --- what a shield defines -------------------------------------------------------
 
-    def configure_shield(self) -> contract.ObservationLayout:
-        """Declare the shield's own parameters, load it (raising with the reason if it
-        cannot be used) and return the layout of the observation `edit` reads."""
+    def declare_shield(self) -> None:
+        """Declare the shield's own parameters."""
+
+    def load_shield(self) -> contract.ObservationLayout:
+        """Load what the shield edits with (raising with the reason if it cannot be used)
+        and return the layout of the observation `edit` reads."""
         raise NotImplementedError
+
+    def release_shield(self) -> None:
+        """Drop what `load_shield` loaded."""
 
     def edit(self, observation: np.ndarray, proposal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(executed action a, the edit's own output) for one stacked observation and one
         normalized proposal, both float32 (2,)."""
         raise NotImplementedError
 
+    # --- life cycle -------------------------------------------------------------------
+
+    def open(self) -> None:
+        """Load the shield and create its topics and service (lifecycle: configure)."""
+        layout = self.load_shield()
+        self.failsafe = FailSafe(self.sensor_settings.timeout, self.proposal_timeout)
+        self.status = ShieldStatus()
+        self.latest_set: SensorSet | None = None
+        self.recent_sets: OrderedDict[int, SensorSet] = OrderedDict()
+        self.pending: OrderedDict[int, Proposal] = OrderedDict()
+        # Only what the shield reads: no scan/goal for a drop-in editor.
+        self.sensors = SensorInputs(
+            self, layout, self.sensor_settings, self.on_sensor_set, self.on_invalid_sensors
+        )
+        self.proposal_subscription = self.create_subscription(
+            TwistStamped if self.proposal_stamped else Twist, "cmd_vel_proposal",
+            self.on_proposal, PROPOSAL_QUEUE_DEPTH,
+        )
+        self.cmd_publisher = self.create_publisher(
+            TwistStamped if self.stamped else Twist, "cmd_vel", COMMAND_QOS
+        )
+        self.command_message = TwistStamped() if self.stamped else Twist()
+        if self.stamped:
+            self.command_message.header.frame_id = self.frame_id
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.enable_service = self.create_service(SetBool, "~/enable", self.on_enable)
+        self.opened = True
+
+    def activate(self) -> None:
+        """Start editing and the fail-safe (lifecycle: activate)."""
+        # Steady clock: the fail-safe must tick even when sim time stands still.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.timers_while_active = [
+            self.create_timer(1.0 / self.failsafe_rate, self.on_failsafe_tick, clock=steady),
+            self.create_timer(1.0 / self.diagnostics_rate, self.publish_diagnostics,
+                              clock=steady),
+        ]
+        self.active = True
+        self.get_logger().info("active: editing cmd_vel_proposal into cmd_vel")
+
+    def deactivate(self) -> None:
+        """Stop the robot once, then stop editing: proposals are ignored (lifecycle:
+        deactivate)."""
+        self.active = False
+        for timer in self.timers_while_active:
+            self.destroy_timer(timer)
+        self.publish_zero(None)
+        self.publish_diagnostics()
+        self.get_logger().info("inactive: published zero velocity; proposals are ignored")
+
+    def close(self) -> None:
+        """Stop if active, then release the shield, topics and service (lifecycle: cleanup,
+        shutdown)."""
+        if self.active:
+            self.deactivate()
+        if not self.opened:
+            return
+        self.sensors.destroy(self)
+        self.destroy_subscription(self.proposal_subscription)
+        self.destroy_publisher(self.cmd_publisher)
+        self.destroy_publisher(self.diagnostics_publisher)
+        self.destroy_service(self.enable_service)
+        self.release_shield()
+        self.opened = False
+
     # --- inputs ---------------------------------------------------------------------
 
     def on_sensor_set(self, sensor_set: SensorSet) -> None:
-        self.invalid_sensors = None
+        self.failsafe.invalid_sensors = None
         self.latest_set = sensor_set
         if sensor_set.new_episode:
             self.recent_sets.clear()  # stamps restart: old ones would match the new episode
@@ -192,14 +232,16 @@ class CommandShield(Node):
             self.process(proposal, sensor_set)
 
     def on_invalid_sensors(self, problem: str) -> None:
-        self.invalid_sensors = problem
+        self.failsafe.invalid_sensors = problem
         self.evaluate(time.monotonic())
 
     def on_proposal(self, message: Twist | TwistStamped, info: dict) -> None:
+        if not self.active:
+            return
         # After a stall the queue holds old proposals: the robot must not execute them late.
         waited = (time.time_ns() - info["received_timestamp"]) * 1e-9
         if waited > self.proposal_timeout:
-            self.stale_proposals_dropped += 1
+            self.status.stale_proposals_dropped += 1
             return
         now = time.monotonic()
         stamp = message.header.stamp if isinstance(message, TwistStamped) else None
@@ -208,12 +250,12 @@ class CommandShield(Node):
                 self.layout.robot, conversions.twist_of(message)
             )
         except ValueError as error:
-            self.invalid_proposal = str(error)
+            self.failsafe.invalid_proposal = str(error)
             self.evaluate(now)
             self.publish_zero(stamp)
             return
-        self.invalid_proposal = None
-        self.last_proposal_time = now
+        self.failsafe.invalid_proposal = None
+        self.failsafe.last_proposal_time = now
         proposal = Proposal(action, stamp, now)
         if not self.sync_proposals:
             self.process(proposal, self.latest_set)
@@ -255,6 +297,8 @@ class CommandShield(Node):
 
     def process(self, proposal: Proposal, sensor_set: SensorSet | None) -> None:
         """Edit one proposal with one sensor set and publish the command (or zero)."""
+        if not self.active:
+            return
         causes = [cause for cause in self.evaluate(time.monotonic())
                   if cause.kind != "inference_error"]  # inference is retried each proposal
         if causes or sensor_set is None:
@@ -266,34 +310,34 @@ class CommandShield(Node):
                 if not np.isfinite(action).all():
                     raise ValueError(f"non-finite edited action {action.tolist()}")
             except Exception as error:  # any failure of the policy must stop the robot
-                self.inference_error = f"{type(error).__name__}: {error}"
+                self.failsafe.inference_error = f"{type(error).__name__}: {error}"
                 self.evaluate(time.monotonic())
                 self.publish_zero(proposal.stamp)
                 return
-            self.inference_error = None
+            self.failsafe.inference_error = None
         else:
             action, delta = proposal.action, np.zeros_like(proposal.action)
-        action, self.last_clipped = self.limits.apply(action, time.monotonic())
-        self.limit_clips += bool(self.last_clipped)
+        action, clipped = self.limits.apply(action, time.monotonic())
         self.publish_command(action, proposal.stamp)
-        self.edits += 1
-        self.latencies.append(time.monotonic() - proposal.arrival)
-        self.last_edit = (proposal.action, action, delta)
+        self.status.record_command(
+            proposal.action, action, delta, clipped, time.monotonic() - proposal.arrival
+        )
 
     def publish_command(self, action: np.ndarray, stamp: Time | None) -> None:
-        twist = conversions.twist_from_action(self.layout.robot, action)
-        if not self.stamped:
-            self.cmd_publisher.publish(twist)
-            return
-        message = TwistStamped(twist=twist)
-        message.header.stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
-        message.header.frame_id = self.frame_id
+        # One message filled in place: building a fresh one cost about as much as the edit.
+        message = self.command_message
+        twist = message.twist if self.stamped else message
+        twist.linear.x, twist.angular.z = contract.action_to_velocity(self.layout.robot, action)
+        if self.stamped:
+            message.header.stamp = (
+                stamp if stamp is not None else self.get_clock().now().to_msg()
+            )
         self.cmd_publisher.publish(message)
 
     def publish_zero(self, stamp: Time | None) -> None:
         self.publish_command(np.zeros(2, dtype=np.float32), stamp)
         self.limits.stopped(time.monotonic())  # stops are immediate, never ramped
-        self.failsafe_commands += 1
+        self.status.failsafe_commands += 1
 
     # --- fail-safe and diagnostics --------------------------------------------------
 
@@ -301,105 +345,31 @@ class CommandShield(Node):
         if self.evaluate(time.monotonic()):
             self.publish_zero(None)
 
-    def failure_causes(self, now: float) -> list[Cause]:
-        causes = []
-        missing, stale = self.sensors.assembler.missing_and_stale(now, self.sensor_timeout)
-        if missing:
-            causes.append(Cause("sensor_missing", STALE, f"no message yet on {', '.join(missing)}"))
-        if stale:
-            causes.append(Cause(
-                "sensor_stale", STALE,
-                f"sensor input older than {self.sensor_timeout:g} s on {', '.join(stale)}",
-            ))
-        last_set = self.sensors.assembler.last_set_time
-        if not (missing or stale) and (last_set is None or now - last_set > self.sensor_timeout):
-            by_stamp = self.sensors.settings.sync == "stamp"
-            matching = " (one stamp on every topic)" if by_stamp else ""
-            causes.append(Cause(
-                "sensor_set_incomplete", STALE,
-                f"no complete sensor set{matching} in {self.sensor_timeout:g} s",
-            ))
-        if self.invalid_sensors is not None:
-            causes.append(
-                Cause("sensor_invalid", ERROR, f"invalid sensor input: {self.invalid_sensors}")
-            )
-        if self.last_proposal_time is None:
-            causes.append(Cause("proposal_missing", STALE, "no proposal yet on cmd_vel_proposal"))
-        elif now - self.last_proposal_time > self.proposal_timeout:
-            causes.append(Cause(
-                "proposal_stale", STALE, f"proposal older than {self.proposal_timeout:g} s",
-            ))
-        if self.invalid_proposal is not None:
-            causes.append(
-                Cause("proposal_invalid", ERROR, f"invalid proposal: {self.invalid_proposal}")
-            )
-        if self.inference_error is not None:
-            causes.append(
-                Cause("inference_error", ERROR, f"inference failed: {self.inference_error}")
-            )
-        return causes
-
     def evaluate(self, now: float) -> list[Cause]:
         """Current causes; logs each new kind once and publishes diagnostics on a change."""
-        causes = self.failure_causes(now)
-        kinds = {cause.kind for cause in causes}
-        for cause in causes:
-            if cause.kind in self.active_kinds:
-                continue
+        evaluation = self.failsafe.evaluate(now, self.sensors.health(now))
+        for cause in evaluation.new:
             # Two call sites: rclpy keys a log call's severity by its source line.
             if cause.level == ERROR:
                 self.get_logger().error(f"fail-safe (zero velocity): {cause.text}")
             else:
                 self.get_logger().warn(f"fail-safe (zero velocity): {cause.text}")
-        if self.active_kinds and not kinds:
+        if evaluation.recovered:
             self.get_logger().info("inputs valid again: editing resumed")
-        changed = kinds != self.active_kinds
-        self.active_kinds, self.causes = kinds, causes
-        if changed:
+        if evaluation.changed:
             self.publish_diagnostics()
-        return causes
+        return evaluation.causes
 
     def publish_diagnostics(self) -> None:
-        if self.causes:
-            level = max(cause.level for cause in self.causes)
-            message = "fail-safe (zero velocity): " + "; ".join(c.text for c in self.causes)
-        elif not self.enabled:
-            level, message = WARN, "editing disabled: pass-through"
-        else:
-            level, message = OK, "editing"
-        values = [
-            KeyValue(key="enabled", value=str(self.enabled)),
-            KeyValue(key="sensor_sync", value=self.sensors.settings.sync),
-            KeyValue(key="edits", value=str(self.edits)),
-            KeyValue(key="failsafe_commands", value=str(self.failsafe_commands)),
-            KeyValue(key="stale_proposals_dropped", value=str(self.stale_proposals_dropped)),
-            KeyValue(key="limits_clipped", value=", ".join(self.last_clipped) or "none"),
-            KeyValue(key="commands_limited", value=str(self.limit_clips)),
-        ]
-        if self.last_edit is not None:
-            proposal, action, delta = self.last_edit
-            values += [
-                KeyValue(key="proposal", value=_format(proposal)),
-                KeyValue(key="edited_action", value=_format(action)),
-                KeyValue(key="|delta_a|", value=f"{float(np.linalg.norm(delta)):.4f}"),
-            ]
-        if self.latencies:
-            values += [
-                KeyValue(key="latency_ms_mean", value=f"{1e3 * np.mean(self.latencies):.3f}"),
-                KeyValue(key="latency_ms_max", value=f"{1e3 * np.max(self.latencies):.3f}"),
-            ]
-            self.latencies = []  # per diagnostics period
+        level, message = self.status.summary(self.failsafe.causes, self.enabled, self.active)
+        values = self.status.values(self.enabled, self.sensor_settings.sync)
         status = DiagnosticStatus(
             level=level,
             name=f"{self.get_name()}: command shield",
             message=message,
             hardware_id=self.get_parameter("task").value,
-            values=values,
+            values=[KeyValue(key=key, value=value) for key, value in values],
         )
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self.diagnostics_publisher.publish(array)
-
-
-def _format(action: np.ndarray) -> str:
-    return "[" + ", ".join(f"{float(value):+.4f}" for value in action) + "]"

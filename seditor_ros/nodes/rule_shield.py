@@ -15,6 +15,7 @@ import numpy as np
 from seditor_ros import contract
 from seditor_ros.nodes import common
 from seditor_ros.nodes.command_shield import CommandShield
+from seditor_ros.nodes.lifecycle import LifecycleShield
 from seditor_ros.rule_shield import (
     ROBOT_SECTION_FIELDS,
     RuleShieldParameters,
@@ -27,7 +28,7 @@ class RuleShield(CommandShield):
     def __init__(self, **node_kwargs) -> None:
         super().__init__("rule_shield", **node_kwargs)
 
-    def configure_shield(self) -> contract.ObservationLayout:
+    def declare_shield(self) -> None:
         robot = self.layout.robot
         values = {}
         # Every robot's section, as the params file nests them (<robot>.footprint_radius),
@@ -45,6 +46,10 @@ class RuleShield(CommandShield):
                 if section == robot:
                     values[field.name] = value
         self.parameters = RuleShieldParameters(robot=robot, **values)
+
+    def load_shield(self) -> contract.ObservationLayout:
+        values = dataclasses.asdict(self.parameters)
+        del values["robot"]
         self.shield_layout = contract.editor_layout(self.layout, "cost_groups")
         self.get_logger().info(
             f"shielding {self.get_parameter('task').value} commands with the rule shield "
@@ -59,8 +64,16 @@ class RuleShield(CommandShield):
         return action, action - proposal
 
 
+class ManagedRuleShield(RuleShield, LifecycleShield):
+    """rule_shield as a lifecycle node."""
+
+
 def main(args: list[str] | None = None) -> None:
     raise SystemExit(common.run_node(RuleShield, args))
+
+
+def main_managed(args: list[str] | None = None) -> None:
+    raise SystemExit(common.run_node(ManagedRuleShield, args))
 
 
 if __name__ == "__main__":

@@ -2,7 +2,8 @@
 
 The CommandShield (inputs, fail-safe, diagnostics, ~/enable) around a checkpoint's safety
 editor: a = clip(â + 2Δa) with the deterministic Δa, on the observation the checkpoint's
-editor was trained on (a drop-in editor reads no goal lidar).
+editor was trained on (a drop-in editor reads no goal lidar). `managed_safety_editor` is
+the same node as a lifecycle (managed) node.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import numpy as np
 from seditor_ros import contract
 from seditor_ros.nodes import common
 from seditor_ros.nodes.command_shield import CommandShield
+from seditor_ros.nodes.lifecycle import LifecycleShield
 from seditor_ros.policy.inference import ShieldPolicy
 
 
@@ -19,15 +21,15 @@ class SafetyEditor(CommandShield):
     def __init__(self, **node_kwargs) -> None:
         super().__init__("safety_editor", **node_kwargs)
 
-    def configure_shield(self) -> contract.ObservationLayout:
-        task = self.get_parameter("task").value
-        path = common.checkpoint_path(
-            common.declare(
-                self, "checkpoint", "",
-                "UM+SE checkpoint (.safetensors); empty: the shipped models/<task>.safetensors",
-            ),
-            task,
+    def declare_shield(self) -> None:
+        common.declare(
+            self, "checkpoint", "",
+            "UM+SE checkpoint (.safetensors); empty: the shipped models/<task>.safetensors",
         )
+
+    def load_shield(self) -> contract.ObservationLayout:
+        task = self.get_parameter("task").value
+        path = common.checkpoint_path(self.get_parameter("checkpoint").value, task)
         # Refuses a missing, corrupt or mismatched checkpoint, naming the mismatch.
         self.policy = ShieldPolicy.load(path, layout=self.layout, require_editor=True)
         self.get_logger().info(
@@ -36,12 +38,23 @@ class SafetyEditor(CommandShield):
         )
         return self.policy.editor_layout
 
+    def release_shield(self) -> None:
+        del self.policy
+
     def edit(self, observation: np.ndarray, proposal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self.policy.edit(observation, proposal)
 
 
+class ManagedSafetyEditor(SafetyEditor, LifecycleShield):
+    """safety_editor as a lifecycle node: configure loads and validates the checkpoint."""
+
+
 def main(args: list[str] | None = None) -> None:
     raise SystemExit(common.run_node(SafetyEditor, args))
+
+
+def main_managed(args: list[str] | None = None) -> None:
+    raise SystemExit(common.run_node(ManagedSafetyEditor, args))
 
 
 if __name__ == "__main__":

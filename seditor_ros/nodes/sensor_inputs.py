@@ -28,12 +28,14 @@ from typing import Any
 import numpy as np
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu, LaserScan, MagneticField
 
 from seditor_ros import contract
 from seditor_ros.nodes import common, conversions
+from seditor_ros.nodes.failsafe import SensorHealth
 
 SYNC_MODES = ("stamp", "latest")
 
@@ -273,10 +275,14 @@ class SensorInputs:
         topics = sensor_topics(layout)
         self.on_set = on_set
         self.on_invalid = on_invalid
+        # No QoS event handlers: a best-effort, volatile subscription is compatible with
+        # every publisher, and each handler is one more waitable that rclpy's executor
+        # rebuilds its wait set with before every callback (the editor's latency).
         self.subscriptions = [
             node.create_subscription(
                 topic.message_type, topic.name, self._callback_for(index, topic),
                 qos_profile_sensor_data,
+                event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False),
             )
             for index, topic in enumerate(topics)
         ]
@@ -294,6 +300,20 @@ class SensorInputs:
                 settings.control_period, self._on_control_tick,
                 clock=Clock(clock_type=ClockType.STEADY_TIME),
             )
+
+    def health(self, now: float) -> SensorHealth:
+        """Missing and stale topics and the time of the last set, for the fail-safe."""
+        missing, stale = self.assembler.missing_and_stale(now, self.settings.timeout)
+        return SensorHealth(
+            missing, stale, self.assembler.last_set_time, by_stamp=self.settings.sync == "stamp"
+        )
+
+    def destroy(self, node: Node) -> None:
+        """Remove the subscriptions and the frame timer from the node (lifecycle cleanup)."""
+        for subscription in self.subscriptions:
+            node.destroy_subscription(subscription)
+        if self.timer is not None:
+            node.destroy_timer(self.timer)
 
     def _callback_for(self, index: int, topic: SensorTopic) -> Callable[[Any], None]:
         def callback(message: Any) -> None:

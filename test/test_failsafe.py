@@ -1,0 +1,91 @@
+"""The shields' fail-safe state machine and diagnostics contents, without DDS (one DDS
+test per cause lives in test_editor.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
+
+from seditor_ros.nodes.failsafe import ERROR, OK, STALE, WARN, FailSafe, SensorHealth, ShieldStatus
+
+HEALTHY = SensorHealth(missing=[], stale=[], last_set_time=10.0, by_stamp=False)
+
+
+def kinds(causes) -> set[str]:
+    return {cause.kind for cause in causes}
+
+
+def test_levels_are_diagnostic_msgs_levels() -> None:
+    assert (OK, WARN, ERROR, STALE) == (
+        DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR,
+        DiagnosticStatus.STALE,
+    )
+
+
+def test_each_new_kind_is_reported_once_and_recovery_once() -> None:
+    failsafe = FailSafe(sensor_timeout=0.25, proposal_timeout=0.25)
+    nothing = SensorHealth(missing=["scan/hazards", "imu"], stale=[], last_set_time=None,
+                           by_stamp=False)
+    first = failsafe.evaluate(0.0, nothing)
+    assert kinds(first.causes) == {"sensor_missing", "proposal_missing"}
+    assert kinds(first.new) == kinds(first.causes) and first.changed and not first.recovered
+    assert "scan/hazards, imu" in first.causes[0].text
+    again = failsafe.evaluate(0.1, nothing)
+    assert again.new == [] and not again.changed  # logged once, not every tick
+
+    failsafe.last_proposal_time = 10.0
+    healthy = failsafe.evaluate(10.1, HEALTHY)
+    assert healthy.causes == [] and healthy.recovered and healthy.changed
+    assert not failsafe.evaluate(10.2, HEALTHY).recovered
+
+
+def test_timeouts_make_inputs_stale() -> None:
+    failsafe = FailSafe(sensor_timeout=0.25, proposal_timeout=0.5)
+    failsafe.last_proposal_time = 10.0
+    # The last set is 0.4 s old (> 0.25), the proposal not yet (< 0.5).
+    assert kinds(failsafe.evaluate(10.4, HEALTHY).causes) == {"sensor_set_incomplete"}
+    late = failsafe.evaluate(10.6, HEALTHY)
+    assert kinds(late.causes) == {"sensor_set_incomplete", "proposal_stale"}
+    assert "older than 0.5 s" in next(c.text for c in late.causes if c.kind == "proposal_stale")
+    stamped = SensorHealth(missing=[], stale=["odom"], last_set_time=None, by_stamp=True)
+    causes = failsafe.evaluate(10.6, stamped).causes
+    assert kinds(causes) == {"sensor_stale", "proposal_stale"}  # incomplete only if all fresh
+    incomplete = SensorHealth(missing=[], stale=[], last_set_time=None, by_stamp=True)
+    text = next(c.text for c in failsafe.evaluate(10.6, incomplete).causes
+                if c.kind == "sensor_set_incomplete")
+    assert "one stamp on every topic" in text
+
+
+def test_faults_latch_until_cleared() -> None:
+    failsafe = FailSafe(sensor_timeout=0.25, proposal_timeout=0.25)
+    failsafe.last_proposal_time = 10.0
+    failsafe.invalid_proposal = "non-finite linear.x"
+    failsafe.inference_error = "RuntimeError: boom"
+    failsafe.invalid_sensors = "scan/vases: 63 rays"
+    causes = failsafe.evaluate(10.1, HEALTHY).causes
+    assert kinds(causes) == {"proposal_invalid", "inference_error", "sensor_invalid"}
+    assert all(cause.level == ERROR for cause in causes)
+    assert failsafe.evaluate(10.15, HEALTHY).new == []
+    failsafe.invalid_proposal = None
+    assert kinds(failsafe.evaluate(10.2, HEALTHY).causes) == {"inference_error", "sensor_invalid"}
+
+
+def test_status_summary_and_values() -> None:
+    status = ShieldStatus()
+    failsafe = FailSafe(sensor_timeout=0.25, proposal_timeout=0.25)
+    causes = failsafe.evaluate(0.0, SensorHealth(["imu"], [], None, False)).causes
+    level, message = status.summary(causes, enabled=True, active=True)
+    assert level == STALE and message.startswith("fail-safe (zero velocity): no message yet")
+    assert status.summary([], enabled=True, active=True) == (OK, "editing")
+    assert status.summary([], enabled=False, active=True)[0] == WARN
+    assert status.summary(causes, enabled=True, active=False)[1].startswith("inactive")
+
+    proposal, action = np.array([0.5, 0.0]), np.array([0.2, 0.1])
+    status.record_command(proposal, action, action - proposal, ["max_linear_speed"], 0.002)
+    status.record_command(proposal, action, action - proposal, [], 0.004)
+    values = dict(status.values(enabled=True, sensor_sync="latest"))
+    assert values["edits"] == "2" and values["commands_limited"] == "1"
+    assert values["limits_clipped"] == "none"  # the latest command was not clipped
+    assert values["edited_action"] == "[+0.2000, +0.1000]"
+    assert values["latency_ms_mean"] == "3.000" and values["latency_ms_max"] == "4.000"
+    assert "latency_ms_mean" not in dict(status.values(enabled=True, sensor_sync="latest"))
