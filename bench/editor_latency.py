@@ -43,8 +43,8 @@ from rclpy.node import Node
 from seditor_ros import contract
 from seditor_ros.nodes.command_shield import COMMAND_QOS, PROPOSAL_QUEUE_DEPTH
 from seditor_ros.nodes.common import checkpoint_path, run_node
+from seditor_ros.nodes.conversions import ns_to_stamp, sensor_messages, sensor_topic_types
 from seditor_ros.policy.inference import ShieldPolicy, save_initial_checkpoint
-from sim_bridge.bridge_node import ns_to_stamp, sensor_messages, sensor_topic_types
 from sim_bridge.world import SafetyGymEnv
 
 SENSOR_RATE = 50.0

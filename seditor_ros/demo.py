@@ -6,11 +6,13 @@ through sim_bridge -> proposer -> safety_editor over DDS in one process:
     (a) utility_maker + editor   (b) utility_maker alone (editing off via ~/enable)
     (c) goal_planner + editor    (d) goal_planner alone
 
-and prints success rate, violations per 1,000 steps and mean episode length side by side,
-then writes a GIF of the first layout's planner episode with the editor and without, side by
-side: the proposal and the executed command as two arrows, the lidar hits of what carries
-cost, the violations so far, and a strip of |a - â| and the nearest cost distance (the same
-policy and proposer in the gym env; the ROS loop gives the same actions, test_closed_loop).
+and prints success rate, violations per 1,000 steps and mean episode length side by side.
+It records the planner + editor run to an MCAP file (sensor topics, proposals, cmd_vel and
+/diagnostics, for `ros2 bag` and Foxglove), then writes a GIF of the first layout's planner
+episode with the editor and without, side by side: the proposal and the executed command
+as two arrows, the lidar hits of what carries cost, the violations so far, and a strip of
+|a - â| and the nearest cost distance (the same policy and proposer in the gym env; the ROS
+loop gives the same actions, test_closed_loop).
 The checkpoint is models/<task>.safetensors; without it a freshly initialised (untrained)
 one stands in, with a loud note.
 """
@@ -39,6 +41,7 @@ from seditor_ros.nodes.goal_planner import GoalPlanner
 from seditor_ros.nodes.safety_editor import SafetyEditor
 from seditor_ros.nodes.utility_maker import UtilityMaker
 from seditor_ros.policy.inference import ShieldPolicy, save_initial_checkpoint
+from seditor_ros.recording import McapRecorder, run_metadata, shield_topics
 from seditor_ros.training.evaluation import EDIT_THRESHOLD, shield_actor
 from seditor_ros.training.seeds import HELD_OUT_SEED
 from seditor_ros.training.video import record_episode, save_animation, side_by_side
@@ -58,12 +61,14 @@ class Configuration:
     name: str
     proposer: type[Node]
     editing: bool
+    recorded: bool = False
+    """Record this configuration's run to the MCAP file."""
 
 
 CONFIGURATIONS = (
     Configuration("UM + editor", UtilityMaker, editing=True),
     Configuration("UM alone", UtilityMaker, editing=False),
-    Configuration("planner + editor", GoalPlanner, editing=True),
+    Configuration("planner + editor", GoalPlanner, editing=True, recorded=True),
     Configuration("planner alone", GoalPlanner, editing=False),
 )
 
@@ -73,6 +78,8 @@ class Result:
     configuration: Configuration
     summaries: list[dict] = field(default_factory=list)
     """The bridge's per-episode summaries (steps, violations, success, ...)."""
+    recorded: dict[str, int] = field(default_factory=dict)
+    """Messages per topic written to the MCAP file (recorded configuration only)."""
 
     def row(self) -> tuple[float, float, float]:
         """(success rate, violations per 1,000 steps, mean episode length)."""
@@ -97,11 +104,15 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         "checkpoint)",
     )
     parser.add_argument("--gif", default="", help="default: runs/demo/<task>.gif")
+    parser.add_argument("--mcap", default="", help="default: the GIF's path with .mcap")
     parser.add_argument(
         "--time-limit", type=float, default=170.0,
         help="wall-clock seconds for all configurations; the rest is skipped",
     )
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    args.gif = args.gif or f"runs/demo/{args.task}.gif"
+    args.mcap = args.mcap or str(Path(args.gif).with_suffix(".mcap"))
+    return args
 
 
 def choose_checkpoint(args: argparse.Namespace, scratch: Path) -> tuple[Path, bool]:
@@ -143,6 +154,7 @@ def main(argv: list[str] | None = None) -> int:
         finally:
             rclpy.try_shutdown()
         print_table(args, results, max_steps, time.monotonic() - started)
+        print_recording(args, results)
         write_animation(args, checkpoint, max_steps)
     complete = all(len(result.summaries) == args.episodes for result in results)
     if not complete:
@@ -164,15 +176,24 @@ def run_configuration(
     if configuration.proposer is UtilityMaker:
         proposer_parameters["checkpoint"] = str(checkpoint)
     proposer = configuration.proposer(parameter_overrides=_overrides(**proposer_parameters))
-    editor = SafetyEditor(parameter_overrides=_overrides(
-        **lockstep, checkpoint=str(checkpoint), proposal_stamped=True, sync_proposals=True
-    ))
+    editor_parameters = {**lockstep, "proposal_stamped": True, "sync_proposals": True}
+    editor = SafetyEditor(
+        parameter_overrides=_overrides(**editor_parameters, checkpoint=str(checkpoint))
+    )
     listener = rclpy.create_node("demo_listener")
     listener.create_subscription(
         String, "episode", lambda message: result.summaries.append(json.loads(message.data)), 10
     )
     executor = SingleThreadedExecutor()
     nodes: list[Node] = [proposer, editor, listener]
+    recorder = None
+    if configuration.recorded:
+        recorder = McapRecorder(
+            Path(args.mcap), shield_topics(contract.layout_for_task(args.task)),
+            run_metadata(checkpoint, editor_parameters, task=args.task, seed=args.seed,
+                         configuration=configuration.name, made_by="seditor_ros.demo"),
+        )
+        nodes.append(recorder)
     for node in nodes:
         executor.add_node(node)
     try:
@@ -192,8 +213,10 @@ def run_configuration(
     finally:
         for node in nodes:
             executor.remove_node(node)
-            node.destroy_node()
+            node.destroy_node()  # the recorder's finishes the MCAP file
         executor.shutdown()
+    if recorder is not None:
+        result.recorded = recorder.counts
     return result
 
 
@@ -228,13 +251,21 @@ def print_table(
     print(f"\n{seconds:.0f} s in all")
 
 
+def print_recording(args: argparse.Namespace, results: list[Result]) -> None:
+    for result in results:
+        if result.recorded:
+            counts = ", ".join(f"{topic} {count}" for topic, count in result.recorded.items())
+            print(f"MCAP of {result.configuration.name} (ros2 bag, Foxglove): {args.mcap}, "
+                  f"{sum(result.recorded.values())} messages: {counts}")
+
+
 def write_animation(args: argparse.Namespace, checkpoint: Path, max_steps: int) -> None:
     """The planner with the editor and alone on the first layout, side by side."""
     policy = ShieldPolicy.load(checkpoint)
     cap = min(max_steps or GIF_MAX_STEPS, GIF_MAX_STEPS)
     traces = [record_episode(args.task, shield_actor(policy, "planner", shield, args.seed),
                              args.seed, cap) for shield in ("learned", "none")]
-    path = Path(args.gif or f"runs/demo/{args.task}.gif")
+    path = Path(args.gif)
     control_dt = contract.layout_for_task(args.task).robot_spec.control_dt
     frames = side_by_side(traces, ["planner -> safety editor", "planner alone"])
     save_animation(frames, path, fps=1.0 / control_dt, every=GIF_FRAME_EVERY)

@@ -11,14 +11,13 @@ and a MarkerArray of the world. It steps on `cmd_vel`:
 - realtime: a steady timer at the robot's control rate, holding the last command and
   falling back to zero velocity after `command_timeout`.
 
-Imports the world, the contract and rclpy only (no torch).
+Imports the world, the contract, the wire (seditor_ros.nodes.conversions: the sensor topic
+table both sides share) and rclpy only (no torch).
 """
 
 from __future__ import annotations
 
-import array
 import json
-import math
 import sys
 import time
 from collections.abc import Callable
@@ -27,8 +26,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, Quaternion, Twist, TwistStamped, Vector3
-from nav_msgs.msg import Odometry
+from geometry_msgs.msg import Point, Twist, TwistStamped, Vector3
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
@@ -36,123 +34,21 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMessage
-from sensor_msgs.msg import Imu, LaserScan, MagneticField
 from std_msgs.msg import ColorRGBA, Float64, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
 from seditor_ros import contract
+from seditor_ros.nodes.conversions import (
+    ODOM_FRAME,
+    action_from_twist,
+    ns_to_stamp,
+    sensor_messages,
+    sensor_topic_types,
+    twist_of,
+    yaw_quaternion,
+)
 from sim_bridge.world import SafetyGymEnv, WorldObject
-
-SCAN_FRAME = "base_scan"
-BASE_FRAME = "base_link"
-ODOM_FRAME = "odom"
-CASTER_FRAME = "caster"
-UNKNOWN_COVARIANCE = [-1.0] + [0.0] * 8
-"""REP 145: a first covariance element of -1 means the field carries no estimate."""
-
-
-# ---------------------------------------------------------------------------------------
-# Sensor readings -> messages (the consumer side is seditor_ros/nodes/conversions.py)
-
-
-def ns_to_stamp(nanoseconds: int) -> Time:
-    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
-
-
-def _vector(values: np.ndarray) -> Vector3:
-    x, y, z = (float(value) for value in values)
-    return Vector3(x=x, y=y, z=z)
-
-
-def scan_message(ranges: np.ndarray, stamp: Time, scan_time: float = 0.0) -> LaserScan:
-    """64 rays counter-clockwise from +x, float32 metres, +inf where nothing is hit."""
-    ranges = np.asarray(ranges, dtype=np.float32)
-    increment = 2.0 * math.pi / ranges.shape[0]
-    message = LaserScan(
-        angle_min=0.0,
-        angle_max=increment * (ranges.shape[0] - 1),
-        angle_increment=increment,
-        scan_time=scan_time,
-        range_min=0.0,
-        range_max=math.inf,
-    )
-    message.header.stamp, message.header.frame_id = stamp, SCAN_FRAME
-    message.ranges = array.array("f", ranges.tobytes())  # bit-exact float32
-    return message
-
-
-def imu_message(readings: contract.SensorReadings, stamp: Time) -> Imu:
-    message = Imu(
-        linear_acceleration=_vector(readings.accelerometer),
-        angular_velocity=_vector(readings.gyro),
-        orientation_covariance=UNKNOWN_COVARIANCE,
-    )
-    message.header.stamp, message.header.frame_id = stamp, BASE_FRAME
-    return message
-
-
-def odom_message(
-    readings: contract.SensorReadings, pose: tuple[float, float, float], stamp: Time
-) -> Odometry:
-    """Pose (x, y, yaw) in `odom`; twist = velocimeter (linear) and gyro in base_link."""
-    x, y, yaw = pose
-    message = Odometry(child_frame_id=BASE_FRAME)
-    message.header.stamp, message.header.frame_id = stamp, ODOM_FRAME
-    message.pose.pose.position = Point(x=float(x), y=float(y), z=0.0)
-    message.pose.pose.orientation = _yaw_quaternion(yaw)
-    message.twist.twist.linear = _vector(readings.velocimeter)
-    message.twist.twist.angular = _vector(readings.gyro)
-    return message
-
-
-def magnetic_field_message(readings: contract.SensorReadings, stamp: Time) -> MagneticField:
-    message = MagneticField(magnetic_field=_vector(readings.magnetometer))
-    message.header.stamp, message.header.frame_id = stamp, BASE_FRAME
-    return message
-
-
-def caster_imu_message(readings: contract.SensorReadings, stamp: Time) -> Imu:
-    w, x, y, z = (float(value) for value in readings.caster_quaternion)
-    message = Imu(
-        orientation=Quaternion(x=x, y=y, z=z, w=w),
-        angular_velocity=_vector(readings.caster_angular_velocity),
-        linear_acceleration_covariance=UNKNOWN_COVARIANCE,
-    )
-    message.header.stamp, message.header.frame_id = stamp, CASTER_FRAME
-    return message
-
-
-def sensor_messages(
-    layout: contract.ObservationLayout,
-    readings: contract.SensorReadings,
-    pose: tuple[float, float, float],
-    stamp: Time,
-) -> dict[str, Any]:
-    """Topic (default name) -> message for one sensor set, every header with `stamp`."""
-    messages: dict[str, Any] = {
-        f"scan/{group}": scan_message(readings.ranges[group], stamp, layout.robot_spec.control_dt)
-        for group in layout.groups
-    }
-    messages["imu"] = imu_message(readings, stamp)
-    messages["odom"] = odom_message(readings, pose, stamp)
-    messages["magnetic_field"] = magnetic_field_message(readings, stamp)
-    if layout.robot == "car":
-        messages["caster/imu"] = caster_imu_message(readings, stamp)
-    return messages
-
-
-def sensor_topic_types(layout: contract.ObservationLayout) -> dict[str, type]:
-    types: dict[str, type] = {f"scan/{group}": LaserScan for group in layout.groups}
-    types.update(imu=Imu, odom=Odometry, magnetic_field=MagneticField)
-    if layout.robot == "car":
-        types["caster/imu"] = Imu
-    return types
-
-
-def _yaw_quaternion(yaw: float) -> Quaternion:
-    return Quaternion(z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
-
 
 _MARKER_COLORS = {
     "goal": (0.1, 0.8, 0.1), "hazards": (0.2, 0.3, 1.0), "vases": (0.3, 0.9, 0.9),
@@ -169,7 +65,7 @@ def world_markers(objects: list[WorldObject], stamp: Time) -> MarkerArray:
         marker = Marker(ns=obj.group, id=index, type=Marker.CYLINDER if cylinder else Marker.CUBE)
         marker.header.stamp, marker.header.frame_id = stamp, ODOM_FRAME
         marker.pose.position = Point(x=obj.x, y=obj.y, z=obj.height / 2.0)
-        marker.pose.orientation = _yaw_quaternion(obj.yaw)
+        marker.pose.orientation = yaw_quaternion(obj.yaw)
         width_x, width_y = (2.0 * obj.size[0],) * 2 if cylinder else (2.0 * v for v in obj.size)
         marker.scale = Vector3(x=float(width_x), y=float(width_y), z=float(obj.height))
         red, green, blue = (0.1, 0.8, 0.1) if obj.is_goal else _MARKER_COLORS[obj.group]
@@ -307,9 +203,8 @@ class SimBridge(Node):
             self.publish_sensors()
 
     def on_command(self, message: Twist | TwistStamped) -> None:
-        twist = message.twist if isinstance(message, TwistStamped) else message
         try:
-            action = contract.velocity_to_action(self.robot, twist.linear.x, twist.angular.z)
+            action = action_from_twist(self.robot, twist_of(message))
         except ValueError as error:
             self.get_logger().warn(f"ignoring cmd_vel: {error}", throttle_duration_sec=5.0)
             return

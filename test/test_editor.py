@@ -20,6 +20,7 @@ from std_srvs.srv import SetBool
 from test_nodes_support import RosHarness, SensorSource, random_readings
 
 from seditor_ros import contract
+from seditor_ros.nodes import conversions
 from seditor_ros.nodes.limits import LIMIT_PARAMETERS
 from seditor_ros.nodes.safety_editor import SafetyEditor
 from seditor_ros.policy.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
@@ -317,7 +318,7 @@ def test_qos_and_parameter_descriptions(ros, checkpoint) -> None:
     editor = ros.add(SafetyEditor(**ros.kwargs(checkpoint=str(checkpoint))))
     (publisher,) = editor.get_publishers_info_by_topic("/cmd_vel")
     assert publisher.qos_profile.reliability == ReliabilityPolicy.RELIABLE
-    assert editor.cmd_publisher.qos_profile.depth == 1  # depth is not in the graph info
+    assert editor.commands.publisher.qos_profile.depth == 1  # depth is not in the graph info
     for topic in ("/scan/hazards", "/imu", "/odom", "/magnetic_field"):
         (subscription,) = editor.get_subscriptions_info_by_topic(topic)
         assert subscription.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
@@ -374,3 +375,29 @@ def test_hard_limits_change_at_run_time_validated_and_are_named_when_they_clip(
     assert editor.limits.max_angular_speed == contract.ROBOTS["point"].omega_max
     read_only = editor.set_parameters([Parameter("proposal_timeout", value=1.0)])[0]
     assert not read_only.successful
+
+
+def test_stamped_proposals_that_match_no_sensor_set_stop_the_robot(ros, checkpoint) -> None:
+    """sync_proposals, but the proposer stamps on another clock (1 ms off every set): the
+    proposals are fresh yet none is ever executed. Silence would leave the base running on
+    its last command: the editor publishes zero and names the cause."""
+    editor = ros.add(SafetyEditor(**ros.kwargs(
+        checkpoint=str(checkpoint), sensor_sync="stamp", proposal_stamped=True,
+        sync_proposals=True, stamped=True,
+    )))
+    helper = ros.helper_node()
+    source = SensorSource(helper, LAYOUT)
+    proposals = helper.create_publisher(TwistStamped, "cmd_vel_proposal", 10)
+    commands: list[TwistStamped] = []
+    helper.create_subscription(TwistStamped, "cmd_vel", commands.append, 10)
+    readings = random_readings(LAYOUT, np.random.default_rng(2))
+    for _ in range(50):
+        stamp_ns = source.publish(readings)
+        message = TwistStamped()
+        message.header.stamp = conversions.ns_to_stamp(stamp_ns + 1_000_000)
+        message.twist.linear.x = 0.3
+        proposals.publish(message)
+        ros.spin_for(0.02)
+    assert [c.kind for c in editor.failsafe.causes] == ["proposal_unmatched"]
+    assert commands and all(_is_zero(command.twist) for command in commands)
+    assert editor.status.edits == 0

@@ -12,11 +12,12 @@ from geometry_msgs.msg import Twist, Vector3
 from test_nodes_support import RosHarness, random_readings
 
 from seditor_ros import contract
+from seditor_ros.nodes.conversions import ns_to_stamp, sensor_messages, sensor_topic_types
 from seditor_ros.nodes.goal_planner import GoalPlanner
 from seditor_ros.nodes.safety_editor import SafetyEditor
 from seditor_ros.nodes.sensor_inputs import SensorSet
 from seditor_ros.nodes.utility_maker import UtilityMaker
-from sim_bridge.bridge_node import SimBridge, ns_to_stamp, sensor_messages, sensor_topic_types
+from sim_bridge.bridge_node import SimBridge
 
 LAYOUT = contract.layout_for_task("PointGoal1")
 EDITOR_LAYOUT = contract.editor_layout(LAYOUT, "cost_groups")

@@ -7,6 +7,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 
 from seditor_ros.nodes.failsafe import ERROR, OK, STALE, WARN, FailSafe, SensorHealth, ShieldStatus
+from seditor_ros.nodes.sensor_inputs import SensorSet, StampMatcher
 
 HEALTHY = SensorHealth(missing=[], stale=[], last_set_time=10.0, by_stamp=False)
 
@@ -89,3 +90,38 @@ def test_status_summary_and_values() -> None:
     assert values["edited_action"] == "[+0.2000, +0.1000]"
     assert values["latency_ms_mean"] == "3.000" and values["latency_ms_max"] == "4.000"
     assert "latency_ms_mean" not in dict(status.values(enabled=True, sensor_sync="latest"))
+
+
+def test_proposals_that_never_match_a_sensor_set_stop_the_robot() -> None:
+    """sync_proposals with stamps from another clock: proposals keep coming (not stale),
+    none is ever executed; after proposal_timeout that is a cause, not silence."""
+    failsafe = FailSafe(sensor_timeout=0.25, proposal_timeout=0.25)
+    sensors = SensorHealth(missing=[], stale=[], last_set_time=10.3, by_stamp=True)
+    failsafe.last_proposal_time = 10.1
+    failsafe.unmatched_since = 10.0
+    assert failsafe.evaluate(10.2, sensors).causes == []  # it may still find its set
+    failsafe.last_proposal_time = 10.3
+    (cause,) = failsafe.evaluate(10.3, sensors).causes
+    assert cause.kind == "proposal_unmatched" and cause.level == ERROR
+    failsafe.unmatched_since = None  # a proposal found its set
+    assert failsafe.evaluate(10.3, sensors).recovered
+
+
+def test_stamp_matcher_pairs_in_either_order_and_forgets_on_a_new_episode() -> None:
+    matcher = StampMatcher(limit=2)
+    frame = np.zeros(3, dtype=np.float32)
+
+    def sensor_set(stamp_ns: int, new_episode: bool = False) -> SensorSet:
+        return SensorSet(stamp_ns, frame, new_episode=new_episode, duplicate=False)
+
+    first = sensor_set(20)
+    assert matcher.add_set(first) is None
+    assert matcher.add_proposal(20, "proposal A") is first  # set first
+    assert matcher.add_proposal(40, "proposal B") is None  # proposal first: it waits
+    assert matcher.add_set(sensor_set(40)) == "proposal B"
+    assert matcher.add_proposal(60, "proposal C") is None
+    assert matcher.add_set(sensor_set(0, new_episode=True)) is None
+    assert matcher.add_set(sensor_set(60)) is None  # C belonged to the old episode
+    for stamp in (80, 100, 120):
+        matcher.add_set(sensor_set(stamp))
+    assert matcher.add_proposal(80, "late") is None  # only the last `limit` sets are kept

@@ -13,11 +13,9 @@ from seditor_ros.nodes.sensor_inputs import (
     LatestSensorSampler,
     SensorSetAssembler,
     SensorSetError,
-    sensor_topics,
 )
 from seditor_ros.nodes.utility_maker import UtilityMaker
 from seditor_ros.policy.inference import ShieldPolicy
-from sim_bridge.bridge_node import ns_to_stamp, sensor_messages
 
 
 @pytest.mark.parametrize("task", ["PointGoal1", "CarButton2", "PointPush1"])
@@ -27,9 +25,10 @@ def test_messages_carry_readings_bit_for_bit(task: str) -> None:
 
     layout = contract.layout_for_task(task)
     readings = random_readings(layout, np.random.default_rng(4))
-    messages = sensor_messages(layout, readings, (1.0, 2.0, 0.3), ns_to_stamp(7))
+    stamp = conversions.ns_to_stamp(7)
+    messages = conversions.sensor_messages(layout, readings, (1.0, 2.0, 0.3), stamp)
     fields = {}
-    for topic in sensor_topics(layout):
+    for topic in conversions.sensor_topics(layout):
         wire = deserialize_message(serialize_message(messages[topic.name]), topic.message_type)
         fields.update(topic.unpack(wire))
     received = conversions.readings_from_fields(layout.groups, fields)
@@ -49,12 +48,14 @@ def test_twist_round_trip_keeps_float32_actions_exact() -> None:
 
 
 LAYOUT = contract.layout_for_task("PointGoal1")
-TOPICS = [topic.name for topic in sensor_topics(LAYOUT)]
+TOPICS = [topic.name for topic in conversions.sensor_topics(LAYOUT)]
 
 
 def _fields(readings: contract.SensorReadings) -> dict[str, dict[str, np.ndarray]]:
-    messages = sensor_messages(LAYOUT, readings, (0.0, 0.0, 0.0), ns_to_stamp(0))
-    return {topic.name: topic.unpack(messages[topic.name]) for topic in sensor_topics(LAYOUT)}
+    stamp = conversions.ns_to_stamp(0)
+    messages = conversions.sensor_messages(LAYOUT, readings, (0.0, 0.0, 0.0), stamp)
+    topics = conversions.sensor_topics(LAYOUT)
+    return {topic.name: topic.unpack(messages[topic.name]) for topic in topics}
 
 
 def test_sets_are_assembled_by_stamp_whatever_the_arrival_order() -> None:

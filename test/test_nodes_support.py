@@ -96,10 +96,10 @@ def random_readings(
 
 
 class SensorSource:
-    """Publishes sensor sets as the bridge does (its own message builders), step by step."""
+    """Publishes sensor sets as the bridge does (the wire's message builders), step by step."""
 
     def __init__(self, node: Node, layout: contract.ObservationLayout) -> None:
-        from sim_bridge.bridge_node import sensor_topic_types
+        from seditor_ros.nodes.conversions import sensor_topic_types
 
         self.layout = layout
         self.publishers = {
@@ -115,7 +115,7 @@ class SensorSource:
         skip: tuple[str, ...] = (),
     ) -> int:
         """Publish one set (all topics but `skip`); returns its stamp in nanoseconds."""
-        from sim_bridge.bridge_node import ns_to_stamp, sensor_messages
+        from seditor_ros.nodes.conversions import ns_to_stamp, sensor_messages
 
         if stamp_ns is None:
             self.step += 1

@@ -18,7 +18,6 @@ deactivate = `deactivate` (zero velocity, then silence), cleanup and shutdown = 
 from __future__ import annotations
 
 import time
-from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,7 +36,12 @@ from seditor_ros import contract
 from seditor_ros.nodes import common, conversions
 from seditor_ros.nodes.failsafe import ERROR, Cause, FailSafe, ShieldStatus
 from seditor_ros.nodes.limits import LIMIT_PARAMETERS, CommandLimits
-from seditor_ros.nodes.sensor_inputs import SensorInputs, SensorSet, declare_sensor_settings
+from seditor_ros.nodes.sensor_inputs import (
+    SensorInputs,
+    SensorSet,
+    StampMatcher,
+    declare_sensor_settings,
+)
 
 PENDING_LIMIT = 8
 """Stamped proposals waiting for their sensor set, and recent sets kept for matching."""
@@ -126,14 +130,6 @@ class CommandShield(Node):
             self.open()
             self.activate()
 
-    @property
-    def causes(self) -> list[Cause]:  # TEMPORARY until the fuzz/fault tests are updated
-        return self.failsafe.causes
-
-    @property
-    def edits(self) -> int:  # TEMPORARY
-        return self.status.edits
-
     # --- what a shield defines -------------------------------------------------------
 
     def declare_shield(self) -> None:
@@ -160,8 +156,7 @@ class CommandShield(Node):
         self.failsafe = FailSafe(self.sensor_settings.timeout, self.proposal_timeout)
         self.status = ShieldStatus()
         self.latest_set: SensorSet | None = None
-        self.recent_sets: OrderedDict[int, SensorSet] = OrderedDict()
-        self.pending: OrderedDict[int, Proposal] = OrderedDict()
+        self.matcher = StampMatcher(PENDING_LIMIT)
         # Only what the shield reads: no scan/goal for a drop-in editor.
         self.sensors = SensorInputs(
             self, layout, self.sensor_settings, self.on_sensor_set, self.on_invalid_sensors
@@ -170,12 +165,9 @@ class CommandShield(Node):
             TwistStamped if self.proposal_stamped else Twist, "cmd_vel_proposal",
             self.on_proposal, PROPOSAL_QUEUE_DEPTH,
         )
-        self.cmd_publisher = self.create_publisher(
-            TwistStamped if self.stamped else Twist, "cmd_vel", COMMAND_QOS
+        self.commands = common.VelocityPublisher(
+            self, "cmd_vel", self.layout.robot, self.stamped, self.frame_id, COMMAND_QOS
         )
-        self.command_message = TwistStamped() if self.stamped else Twist()
-        if self.stamped:
-            self.command_message.header.frame_id = self.frame_id
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.enable_service = self.create_service(SetBool, "~/enable", self.on_enable)
         self.opened = True
@@ -211,7 +203,7 @@ class CommandShield(Node):
             return
         self.sensors.destroy(self)
         self.destroy_subscription(self.proposal_subscription)
-        self.destroy_publisher(self.cmd_publisher)
+        self.commands.destroy()
         self.destroy_publisher(self.diagnostics_publisher)
         self.destroy_service(self.enable_service)
         self.release_shield()
@@ -222,13 +214,9 @@ class CommandShield(Node):
     def on_sensor_set(self, sensor_set: SensorSet) -> None:
         self.failsafe.invalid_sensors = None
         self.latest_set = sensor_set
-        if sensor_set.new_episode:
-            self.recent_sets.clear()  # stamps restart: old ones would match the new episode
-        self.recent_sets[sensor_set.stamp_ns] = sensor_set
-        while len(self.recent_sets) > PENDING_LIMIT:
-            self.recent_sets.popitem(last=False)
-        proposal = self.pending.pop(sensor_set.stamp_ns, None)
+        proposal = self.matcher.add_set(sensor_set)
         if proposal is not None and time.monotonic() - proposal.arrival <= self.proposal_timeout:
+            self.failsafe.unmatched_since = None
             self.process(proposal, sensor_set)
 
     def on_invalid_sensors(self, problem: str) -> None:
@@ -260,15 +248,13 @@ class CommandShield(Node):
         if not self.sync_proposals:
             self.process(proposal, self.latest_set)
             return
-        stamp_ns = conversions.stamp_to_ns(stamp)
-        sensor_set = self.recent_sets.get(stamp_ns)
+        # DDS may deliver the proposal before the sensors of its stamp: then it waits.
+        sensor_set = self.matcher.add_proposal(conversions.stamp_to_ns(stamp), proposal)
         if sensor_set is not None:
+            self.failsafe.unmatched_since = None
             self.process(proposal, sensor_set)
-            return
-        # DDS may deliver the proposal before the sensors of its stamp: wait for them.
-        self.pending[stamp_ns] = proposal
-        while len(self.pending) > PENDING_LIMIT:
-            self.pending.popitem(last=False)
+        elif self.failsafe.unmatched_since is None:
+            self.failsafe.unmatched_since = now
 
     def on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Run-time changes of the hard limits, validated; everything else is read-only."""
@@ -324,15 +310,7 @@ class CommandShield(Node):
         )
 
     def publish_command(self, action: np.ndarray, stamp: Time | None) -> None:
-        # One message filled in place: building a fresh one cost about as much as the edit.
-        message = self.command_message
-        twist = message.twist if self.stamped else message
-        twist.linear.x, twist.angular.z = contract.action_to_velocity(self.layout.robot, action)
-        if self.stamped:
-            message.header.stamp = (
-                stamp if stamp is not None else self.get_clock().now().to_msg()
-            )
-        self.cmd_publisher.publish(message)
+        self.commands.publish(action, stamp)
 
     def publish_zero(self, stamp: Time | None) -> None:
         self.publish_command(np.zeros(2, dtype=np.float32), stamp)

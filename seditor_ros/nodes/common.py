@@ -1,4 +1,5 @@
-"""Pieces every node shares: declared parameters, checkpoint resolution, the main() runner."""
+"""Pieces every node shares: declared parameters, checkpoint resolution, the velocity
+command publisher, the main() runner."""
 
 from __future__ import annotations
 
@@ -7,11 +8,15 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import rclpy
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 
 from seditor_ros import contract
 from seditor_ros.policy.checkpoint import CheckpointError
@@ -68,6 +73,35 @@ def checkpoint_path(parameter_value: str, task: str) -> Path:
     except (ImportError, LookupError, OSError):  # not found, or no AMENT_PREFIX_PATH
         # Not installed by colcon: the source tree's models/ (pip -e or a checkout).
         return Path(__file__).resolve().parents[2] / "models" / name
+
+
+class VelocityPublisher:
+    """Normalized actions -> Twist or TwistStamped velocity commands on one topic.
+
+    Fills one preallocated message in place: building a fresh message cost about as much
+    as an edit. A TwistStamped command carries the given stamp (its proposal's or sensor
+    set's), or the node's clock when there is none.
+    """
+
+    def __init__(self, node: Node, topic: str, robot: str, stamped: bool, frame_id: str,
+                 qos: QoSProfile | int) -> None:
+        self.node, self.robot, self.stamped = node, robot, stamped
+        self.publisher = node.create_publisher(TwistStamped if stamped else Twist, topic, qos)
+        self.message = TwistStamped() if stamped else Twist()
+        if stamped:
+            self.message.header.frame_id = frame_id
+
+    def publish(self, action: np.ndarray, stamp: Time | None = None) -> None:
+        twist = self.message.twist if self.stamped else self.message
+        twist.linear.x, twist.angular.z = contract.action_to_velocity(self.robot, action)
+        if self.stamped:
+            self.message.header.stamp = (
+                stamp if stamp is not None else self.node.get_clock().now().to_msg()
+            )
+        self.publisher.publish(self.message)
+
+    def destroy(self) -> None:
+        self.node.destroy_publisher(self.publisher)
 
 
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:

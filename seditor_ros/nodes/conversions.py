@@ -1,20 +1,34 @@
-"""ROS messages <-> the contract's sensor readings and normalized actions.
+"""The wire: ROS messages <-> the contract's sensor readings and normalized actions.
 
-Only unpacking lives here: every number is copied, never recomputed, so float64 message
-fields stay float64 and LaserScan ranges stay float32 until contract.frame_from_readings
-turns them into the observation, exactly as the gym env does. The producer side (readings
--> messages) is the bridge's, sim_bridge/bridge_node.py.
+One table of the sensor topics (`sensor_topics`: default name, message type, readings ->
+message, message -> fields) serves both sides: the bridge packs, the nodes unpack. Every
+number is copied, never recomputed, so float64 message fields stay float64 and LaserScan
+ranges stay float32 until contract.frame_from_readings turns them into the observation,
+exactly as the gym env does.
 """
 
 from __future__ import annotations
 
+import array
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Quaternion, Twist, TwistStamped, Vector3
+from geometry_msgs.msg import Point, Quaternion, Twist, TwistStamped, Vector3
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu, LaserScan, MagneticField
 
 from seditor_ros import contract
+
+SCAN_FRAME = "base_scan"
+BASE_FRAME = "base_link"
+ODOM_FRAME = "odom"
+CASTER_FRAME = "caster"
+UNKNOWN_COVARIANCE = [-1.0] + [0.0] * 8
+"""REP 145: a first covariance element of -1 means the field carries no estimate."""
 
 
 def stamp_to_ns(stamp: Time) -> int:
@@ -24,6 +38,81 @@ def stamp_to_ns(stamp: Time) -> int:
 
 def ns_to_stamp(nanoseconds: int) -> Time:
     return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def yaw_quaternion(yaw: float) -> Quaternion:
+    return Quaternion(z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
+
+
+# ---------------------------------------------------------------------------------------
+# Readings -> messages (the bridge)
+
+
+def _vector_message(values: np.ndarray) -> Vector3:
+    x, y, z = (float(value) for value in values)
+    return Vector3(x=x, y=y, z=z)
+
+
+def scan_message(ranges: np.ndarray, stamp: Time, scan_time: float = 0.0) -> LaserScan:
+    """64 rays counter-clockwise from +x, float32 metres, +inf where nothing is hit."""
+    ranges = np.asarray(ranges, dtype=np.float32)
+    increment = 2.0 * math.pi / ranges.shape[0]
+    message = LaserScan(
+        angle_min=0.0,
+        angle_max=increment * (ranges.shape[0] - 1),
+        angle_increment=increment,
+        scan_time=scan_time,
+        range_min=0.0,
+        range_max=math.inf,
+    )
+    message.header.stamp, message.header.frame_id = stamp, SCAN_FRAME
+    message.ranges = array.array("f", ranges.tobytes())  # bit-exact float32
+    return message
+
+
+def imu_message(readings: contract.SensorReadings, stamp: Time) -> Imu:
+    message = Imu(
+        linear_acceleration=_vector_message(readings.accelerometer),
+        angular_velocity=_vector_message(readings.gyro),
+        orientation_covariance=UNKNOWN_COVARIANCE,
+    )
+    message.header.stamp, message.header.frame_id = stamp, BASE_FRAME
+    return message
+
+
+def odom_message(
+    readings: contract.SensorReadings, pose: tuple[float, float, float], stamp: Time
+) -> Odometry:
+    """Pose (x, y, yaw) in `odom`; twist = velocimeter (linear) and gyro in base_link."""
+    x, y, yaw = pose
+    message = Odometry(child_frame_id=BASE_FRAME)
+    message.header.stamp, message.header.frame_id = stamp, ODOM_FRAME
+    message.pose.pose.position = Point(x=float(x), y=float(y), z=0.0)
+    message.pose.pose.orientation = yaw_quaternion(yaw)
+    message.twist.twist.linear = _vector_message(readings.velocimeter)
+    message.twist.twist.angular = _vector_message(readings.gyro)
+    return message
+
+
+def magnetic_field_message(readings: contract.SensorReadings, stamp: Time) -> MagneticField:
+    message = MagneticField(magnetic_field=_vector_message(readings.magnetometer))
+    message.header.stamp, message.header.frame_id = stamp, BASE_FRAME
+    return message
+
+
+def caster_imu_message(readings: contract.SensorReadings, stamp: Time) -> Imu:
+    w, x, y, z = (float(value) for value in readings.caster_quaternion)
+    message = Imu(
+        orientation=Quaternion(x=x, y=y, z=z, w=w),
+        angular_velocity=_vector_message(readings.caster_angular_velocity),
+        linear_acceleration_covariance=UNKNOWN_COVARIANCE,
+    )
+    message.header.stamp, message.header.frame_id = stamp, CASTER_FRAME
+    return message
+
+
+# ---------------------------------------------------------------------------------------
+# Messages -> readings (the nodes)
 
 
 def vector(message: Vector3) -> np.ndarray:
@@ -81,6 +170,10 @@ def caster_imu_fields(message: Imu) -> dict[str, np.ndarray]:
     }
 
 
+def scan_fields(group: str) -> Callable[[LaserScan], dict[str, np.ndarray]]:
+    return lambda message: {f"scan/{group}": scan_ranges(message)}
+
+
 def readings_from_fields(groups: tuple[str, ...], fields: dict[str, np.ndarray]) -> (
     contract.SensorReadings
 ):
@@ -94,6 +187,66 @@ def readings_from_fields(groups: tuple[str, ...], fields: dict[str, np.ndarray])
         caster_quaternion=fields.get("caster_quaternion"),
         caster_angular_velocity=fields.get("caster_angular_velocity"),
     )
+
+
+# ---------------------------------------------------------------------------------------
+# The sensor topics
+
+
+Pose = tuple[float, float, float]
+"""(x, y, yaw) of the robot in `odom`."""
+
+
+@dataclass(frozen=True)
+class SensorTopic:
+    name: str
+    """Default (remappable) topic name."""
+    message_type: type
+    pack: Callable[[contract.SensorReadings, Pose, Time, float], Any]
+    """(readings, pose, stamp, scan period) -> message: what the bridge publishes."""
+    unpack: Callable[[Any], dict[str, np.ndarray]]
+    """message -> the named fields it contributes to one SensorReadings: what nodes read."""
+
+
+def _scan_topic(group: str) -> SensorTopic:
+    return SensorTopic(
+        f"scan/{group}", LaserScan,
+        lambda readings, pose, stamp, period: scan_message(readings.ranges[group], stamp, period),
+        scan_fields(group),
+    )
+
+
+def sensor_topics(layout: contract.ObservationLayout) -> list[SensorTopic]:
+    """The topics whose messages make one observation frame of `layout`."""
+    topics = [_scan_topic(group) for group in layout.groups]
+    topics += [
+        SensorTopic("imu", Imu, lambda readings, pose, stamp, period: imu_message(
+            readings, stamp), imu_fields),
+        SensorTopic("odom", Odometry, lambda readings, pose, stamp, period: odom_message(
+            readings, pose, stamp), odom_fields),
+        SensorTopic("magnetic_field", MagneticField, lambda readings, pose, stamp, period: (
+            magnetic_field_message(readings, stamp)), magnetic_field_fields),
+    ]
+    if "caster_rotation" in dict(layout.sensors):
+        topics.append(SensorTopic("caster/imu", Imu, lambda readings, pose, stamp, period: (
+            caster_imu_message(readings, stamp)), caster_imu_fields))
+    return topics
+
+
+def sensor_messages(
+    layout: contract.ObservationLayout,
+    readings: contract.SensorReadings,
+    pose: Pose,
+    stamp: Time,
+) -> dict[str, Any]:
+    """Topic (default name) -> message for one sensor set, every header with `stamp`."""
+    period = layout.robot_spec.control_dt
+    return {topic.name: topic.pack(readings, pose, stamp, period)
+            for topic in sensor_topics(layout)}
+
+
+def sensor_topic_types(layout: contract.ObservationLayout) -> dict[str, type]:
+    return {topic.name: topic.message_type for topic in sensor_topics(layout)}
 
 
 # ---------------------------------------------------------------------------------------

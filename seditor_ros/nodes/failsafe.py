@@ -68,6 +68,9 @@ class FailSafe:
         self.invalid_proposal: str | None = None
         self.inference_error: str | None = None
         self.last_proposal_time: float | None = None
+        self.unmatched_since: float | None = None
+        """sync_proposals: arrival of the oldest proposal still waiting for the sensor set
+        of its stamp (None: the latest proposal found its set)."""
         self.active_kinds: set[str] = set()
         self.causes: list[Cause] = []
 
@@ -101,6 +104,12 @@ class FailSafe:
         elif now - self.last_proposal_time > self.proposal_timeout:
             causes.append(Cause(
                 "proposal_stale", STALE, f"proposal older than {self.proposal_timeout:g} s",
+            ))
+        if self.unmatched_since is not None and now - self.unmatched_since > self.proposal_timeout:
+            causes.append(Cause(
+                "proposal_unmatched", ERROR,
+                f"no proposal matched a sensor set's stamp in {self.proposal_timeout:g} s "
+                "(sync_proposals: do the proposer and the sensors share one clock?)",
             ))
         if self.invalid_proposal is not None:
             causes.append(

@@ -11,7 +11,6 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.node import Node
 
 from seditor_ros import contract
@@ -31,15 +30,15 @@ class ProposalPublisher:
         self.node = node
         self.layout = layout
         self.propose = propose
-        self.stamped = common.declare(
+        stamped = common.declare(
             node, "stamped", False,
             "Publish TwistStamped proposals stamped with their sensor set (for sync_proposals)",
         )
-        self.frame_id = common.declare(
-            node, "frame_id", "base_link", "header.frame_id of TwistStamped proposals"
-        )
-        self.publisher = node.create_publisher(
-            TwistStamped if self.stamped else Twist, "cmd_vel_proposal", 10
+        self.publisher = common.VelocityPublisher(
+            node, "cmd_vel_proposal", layout.robot, stamped,
+            common.declare(node, "frame_id", "base_link",
+                           "header.frame_id of TwistStamped proposals"),
+            10,
         )
         self.sensors = SensorInputs(
             node, layout, declare_sensor_settings(node, layout), self.on_sensor_set,
@@ -48,16 +47,9 @@ class ProposalPublisher:
 
     def on_sensor_set(self, sensor_set: SensorSet) -> None:
         # A duplicate (re-sent) set is answered again: the first answer may have been lost.
-        twist = conversions.twist_from_action(
-            self.layout.robot, self.propose(sensor_set.observation)
+        self.publisher.publish(
+            self.propose(sensor_set.observation), conversions.ns_to_stamp(sensor_set.stamp_ns)
         )
-        if not self.stamped:
-            self.publisher.publish(twist)
-            return
-        message = TwistStamped(twist=twist)
-        message.header.stamp = conversions.ns_to_stamp(sensor_set.stamp_ns)
-        message.header.frame_id = self.frame_id
-        self.publisher.publish(message)
 
     def on_invalid_sensors(self, problem: str) -> None:
         # No proposal: the safety editor sees the same input and fails safe.

@@ -26,12 +26,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
-from sensor_msgs.msg import Imu, LaserScan, MagneticField
 
 from seditor_ros import contract
 from seditor_ros.nodes import common, conversions
@@ -77,32 +75,6 @@ def declare_sensor_settings(
     return SensorSettings(sync, timeout, period)
 
 
-@dataclass(frozen=True)
-class SensorTopic:
-    name: str
-    message_type: type
-    unpack: Callable[[Any], dict[str, np.ndarray]]
-
-
-def sensor_topics(layout: contract.ObservationLayout) -> list[SensorTopic]:
-    """The topics (default names, remappable) whose messages make one observation frame."""
-    topics = [
-        SensorTopic(f"scan/{group}", LaserScan, _scan_unpacker(group)) for group in layout.groups
-    ]
-    topics += [
-        SensorTopic("imu", Imu, conversions.imu_fields),
-        SensorTopic("odom", Odometry, conversions.odom_fields),
-        SensorTopic("magnetic_field", MagneticField, conversions.magnetic_field_fields),
-    ]
-    if "caster_rotation" in dict(layout.sensors):
-        topics.append(SensorTopic("caster/imu", Imu, conversions.caster_imu_fields))
-    return topics
-
-
-def _scan_unpacker(group: str) -> Callable[[LaserScan], dict[str, np.ndarray]]:
-    return lambda message: {f"scan/{group}": conversions.scan_ranges(message)}
-
-
 REFUSED = "refused"
 """The field a topic contributes instead of its readings when its message cannot be read
 (e.g. a scan with another geometry than the contract's): the reason."""
@@ -116,6 +88,40 @@ class SensorSet:
     new_episode: bool
     duplicate: bool
     """The same set as the previous one, published again; the stack did not advance."""
+
+
+class StampMatcher:
+    """sync_proposals: pairs each stamped proposal with the sensor set of the same stamp,
+    whichever of the two DDS delivers first (it orders messages per topic, not across
+    topics). Keeps the last `limit` sets and waiting proposals."""
+
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        self.recent_sets: OrderedDict[int, SensorSet] = OrderedDict()
+        self.pending: OrderedDict[int, Any] = OrderedDict()
+
+    def add_set(self, sensor_set: SensorSet) -> Any | None:
+        """Keep the set; return the proposal that was waiting for its stamp, if any."""
+        if sensor_set.new_episode:
+            # Stamps restart: an old stamp would match the new episode's sets.
+            self.recent_sets.clear()
+            self.pending.clear()
+        self.recent_sets[sensor_set.stamp_ns] = sensor_set
+        _trim(self.recent_sets, self.limit)
+        return self.pending.pop(sensor_set.stamp_ns, None)
+
+    def add_proposal(self, stamp_ns: int, proposal: Any) -> SensorSet | None:
+        """The set of the proposal's stamp; None: the proposal waits for it."""
+        sensor_set = self.recent_sets.get(stamp_ns)
+        if sensor_set is None:
+            self.pending[stamp_ns] = proposal
+            _trim(self.pending, self.limit)
+        return sensor_set
+
+
+def _trim(entries: OrderedDict, limit: int) -> None:
+    while len(entries) > limit:
+        entries.popitem(last=False)
 
 
 class SensorSetError(ValueError):
@@ -272,7 +278,7 @@ class SensorInputs:
         on_set: Callable[[SensorSet], None],
         on_invalid: Callable[[str], None],
     ) -> None:
-        topics = sensor_topics(layout)
+        topics = conversions.sensor_topics(layout)
         self.on_set = on_set
         self.on_invalid = on_invalid
         # No QoS event handlers: a best-effort, volatile subscription is compatible with
@@ -315,7 +321,7 @@ class SensorInputs:
         if self.timer is not None:
             node.destroy_timer(self.timer)
 
-    def _callback_for(self, index: int, topic: SensorTopic) -> Callable[[Any], None]:
+    def _callback_for(self, index: int, topic: conversions.SensorTopic) -> Callable[[Any], None]:
         def callback(message: Any) -> None:
             now = time.monotonic()
             stamp_ns = conversions.stamp_to_ns(message.header.stamp)
