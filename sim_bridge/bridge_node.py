@@ -18,19 +18,14 @@ table both sides share) and rclpy only (no torch).
 from __future__ import annotations
 
 import json
-import sys
 import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Twist, TwistStamped, Vector3
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMessage
@@ -39,6 +34,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
 from seditor_ros import contract
+from seditor_ros.nodes import common
 from seditor_ros.nodes.conversions import (
     ODOM_FRAME,
     action_from_twist,
@@ -81,30 +77,32 @@ def world_markers(objects: list[WorldObject], stamp: Time) -> MarkerArray:
 class SimBridge(Node):
     def __init__(self, render_mode: str | None = None, **node_kwargs) -> None:
         super().__init__("sim_bridge", **node_kwargs)
-        task = self._declare("task", "PointGoal1", f"One of {', '.join(contract.TASK_NAMES)}")
-        self.seed = self._declare("seed", 0, "Seed of the first episode's reset", minimum=0)
-        self.mode = self._declare(
-            "mode", "lockstep", "lockstep (step once per cmd_vel) or realtime (control rate)"
+        task = common.declare(
+            self, "task", "PointGoal1", f"One of {', '.join(contract.TASK_NAMES)}"
+        )
+        self.seed = common.declare(self, "seed", 0, "Seed of the first episode's reset", minimum=0)
+        self.mode = common.declare(
+            self, "mode", "lockstep", "lockstep (step once per cmd_vel) or realtime (control rate)"
         )
         if self.mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode must be lockstep or realtime, got {self.mode!r}")
-        self.command_timeout = self._declare(
-            "command_timeout", 0.25, "realtime: seconds after which the command falls to zero",
-            minimum=1e-3,
+        self.command_timeout = common.declare(
+            self, "command_timeout", 0.25,
+            "realtime: seconds after which the command falls to zero", minimum=1e-3,
         )
-        resend_period = self._declare(
-            "resend_period", 0.5, "lockstep: seconds before an unanswered sensor set is re-sent",
-            minimum=1e-3,
+        resend_period = common.declare(
+            self, "resend_period", 0.5,
+            "lockstep: seconds before an unanswered sensor set is re-sent", minimum=1e-3,
         )
-        stamped = self._declare("stamped", False, "Subscribe cmd_vel as TwistStamped")
-        self.auto_reset = self._declare(
-            "auto_reset", True, "Start a new episode when one ends (false: stop stepping)"
+        stamped = common.declare(self, "stamped", False, "Subscribe cmd_vel as TwistStamped")
+        self.auto_reset = common.declare(
+            self, "auto_reset", True, "Start a new episode when one ends (false: stop stepping)"
         )
-        self.max_episodes = self._declare(
-            "max_episodes", 0, "Stop after this many episodes (0: never)", minimum=0
+        self.max_episodes = common.declare(
+            self, "max_episodes", 0, "Stop after this many episodes (0: never)", minimum=0
         )
-        self.max_episode_steps = self._declare(
-            "max_episode_steps", 0,
+        self.max_episode_steps = common.declare(
+            self, "max_episode_steps", 0,
             "End (truncate) an episode after this many steps (0: the task's limit)", minimum=0,
         )
 
@@ -141,16 +139,6 @@ class SimBridge(Node):
         else:
             self.create_timer(resend_period, self.on_resend_tick, clock=steady)
         self.get_logger().info(f"{task} in {self.mode} mode, seed {self.seed}")
-
-    def _declare(self, name: str, default: Any, description: str, minimum: float | None = None):
-        descriptor = ParameterDescriptor(description=description, read_only=True)
-        if minimum is not None and isinstance(default, int):
-            descriptor.integer_range = [IntegerRange(from_value=int(minimum), to_value=2**31 - 1)]
-        elif minimum is not None:
-            descriptor.floating_point_range = [
-                FloatingPointRange(from_value=float(minimum), to_value=1e9)
-            ]
-        return self.declare_parameter(name, default, descriptor).value
 
     # --- episodes -------------------------------------------------------------------
 
@@ -250,24 +238,7 @@ class SimBridge(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    try:
-        node = SimBridge()
-    except (ParameterException, ValueError) as error:
-        print(f"refusing to start: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
-        raise SystemExit(1) from None
-    try:
-        while rclpy.ok() and not node.finished:
-            rclpy.spin_once(node, timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():  # else: a signal shut the context down under a callback
-            raise
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    raise SystemExit(common.run_node(SimBridge, args, until=lambda node: node.finished))
 
 
 if __name__ == "__main__":

@@ -12,14 +12,13 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Twist, TwistStamped
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
 from seditor_ros import contract
-from seditor_ros.policy.checkpoint import CheckpointError
 
 PACKAGE = "seditor_ros"
 
@@ -38,11 +37,14 @@ def declare(
 
     Read-only unless said otherwise: the nodes read most parameters once, at start-up; the
     few that may change at run time are validated by the node's parameter callback. A
-    numeric range is enforced by rclpy itself (an override out of range raises
-    InvalidParameterValueException).
+    numeric range (integer for an int default) is enforced by rclpy itself (an override out
+    of range raises InvalidParameterValueException).
     """
     descriptor = ParameterDescriptor(description=description, read_only=read_only)
-    if minimum is not None:  # the nodes' numeric parameters are all floats
+    if minimum is not None and isinstance(default, int):
+        upper = int(maximum) if maximum is not None else 2**31 - 1
+        descriptor.integer_range = [IntegerRange(from_value=int(minimum), to_value=upper)]
+    elif minimum is not None:
         upper = maximum if maximum is not None else 1e9
         descriptor.floating_point_range = [
             FloatingPointRange(from_value=float(minimum), to_value=float(upper))
@@ -104,24 +106,34 @@ class VelocityPublisher:
         self.node.destroy_publisher(self.publisher)
 
 
-def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
-    """rclpy.init, build the node, spin until shutdown; exit code 1 if it refuses to start.
+def run_node(
+    make_node: Callable[[], Node],
+    args: list[str] | None = None,
+    *,
+    refusals: tuple[type[Exception], ...] = (),
+    until: Callable[[Node], bool] | None = None,
+) -> int:
+    """rclpy.init, build the node, spin until shutdown (or until `until(node)`); exit code
+    1 if it refuses to start.
 
-    Refusals (bad checkpoint, invalid parameter) are printed to stderr as one line that
-    names the problem, so `ros2 run` and launch show why the node is not running.
+    Refusals (an invalid parameter, a ValueError, and the node's own `refusals` such as
+    a bad checkpoint) are printed to stderr as one line that names the problem, so
+    `ros2 run` and launch show why the node is not running.
     """
-    import torch  # the policy nodes' one inference thread: fastest for single edits
-
-    torch.set_num_threads(1)
     rclpy.init(args=args)
     try:
         node = make_node()
-    except (CheckpointError, ParameterException, ValueError) as error:
+    except (ParameterException, ValueError, *refusals) as error:
         print(f"refusing to start: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         return 1
+    if "torch" in sys.modules:  # a policy node: one inference thread is fastest per edit
+        sys.modules["torch"].set_num_threads(1)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     try:
-        rclpy.spin(node)
+        while rclpy.ok() and not (until is not None and until(node)):
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
@@ -130,6 +142,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
         if rclpy.ok():
             raise
     finally:
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -18,8 +18,6 @@ from __future__ import annotations
 
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
-from seditor_ros.policy.checkpoint import CheckpointError
-
 
 class LifecycleShield(LifecycleNode):
     """Transition callbacks onto CommandShield's open / activate / deactivate / close."""
@@ -27,8 +25,8 @@ class LifecycleShield(LifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         try:
             self.open()
-        except (CheckpointError, ValueError) as error:
-            self.get_logger().error(f"configure failed: {error}")
+        except Exception as error:  # any reason not to edit fails the transition, named
+            self.get_logger().error(f"configure failed: {type(error).__name__}: {error}")
             return TransitionCallbackReturn.FAILURE
         return TransitionCallbackReturn.SUCCESS
 

@@ -14,6 +14,7 @@ from seditor_ros import contract
 from seditor_ros.nodes import common
 from seditor_ros.nodes.command_shield import CommandShield
 from seditor_ros.nodes.lifecycle import LifecycleShield
+from seditor_ros.policy.checkpoint import CheckpointError
 from seditor_ros.policy.inference import ShieldPolicy
 
 
@@ -50,11 +51,11 @@ class ManagedSafetyEditor(SafetyEditor, LifecycleShield):
 
 
 def main(args: list[str] | None = None) -> None:
-    raise SystemExit(common.run_node(SafetyEditor, args))
+    raise SystemExit(common.run_node(SafetyEditor, args, refusals=(CheckpointError,)))
 
 
 def main_managed(args: list[str] | None = None) -> None:
-    raise SystemExit(common.run_node(ManagedSafetyEditor, args))
+    raise SystemExit(common.run_node(ManagedSafetyEditor, args, refusals=(CheckpointError,)))
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ from rclpy.node import Node
 
 from seditor_ros.nodes import common
 from seditor_ros.nodes.proposals import ProposalPublisher
+from seditor_ros.policy.checkpoint import CheckpointError
 from seditor_ros.policy.inference import ShieldPolicy
 
 
@@ -30,7 +31,7 @@ class UtilityMaker(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    raise SystemExit(common.run_node(UtilityMaker, args))
+    raise SystemExit(common.run_node(UtilityMaker, args, refusals=(CheckpointError,)))
 
 
 if __name__ == "__main__":
