@@ -19,6 +19,7 @@ with none dropped; `--json` prints every figure and the targets as JSON at the e
     .venv/bin/python bench/editor_latency.py --sensor-sync stamp   # frames per stamped set
     .venv/bin/python bench/editor_latency.py --no-baseline         # the editor only
     .venv/bin/python bench/editor_latency.py --seconds 8 --rates 50 500 1000 --json
+    .venv/bin/python bench/editor_latency.py --no-baseline --rates 500 --profile /tmp/editor.prof
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import pstats
 import subprocess
 import sys
 import tempfile
@@ -249,6 +251,36 @@ def targets(relay: dict, editor: dict) -> dict:
     return report
 
 
+PROFILED = {
+    "rclpy executor: wait set and dispatch": "executors.py:_wait_for_ready_callbacks",
+    "rclpy: take a message": "take_message",
+    "proposal callback (all of it)": "command_shield.py:on_proposal",
+    "  SE inference (ShieldPolicy.edit)": "inference.py:edit",
+    "  publish cmd_vel": "common.py:publish",
+    "  fail-safe evaluation": "command_shield.py:evaluate",
+    "sensor callbacks": "sensor_inputs.py:callback",
+    "frame timer (latest)": "sensor_inputs.py:_on_control_tick",
+}
+"""What the profile is summed into: label -> "file:function" (or a built-in's name)."""
+
+
+def where_the_time_goes(path: str) -> dict[str, float]:
+    """Cumulative seconds per part of the editor's process, and the whole profiled time."""
+    stats = pstats.Stats(path)
+    totals = {label: 0.0 for label in PROFILED}
+    for (filename, _, function), (_, _, _, cumulative, _) in stats.stats.items():
+        for label, key in PROFILED.items():
+            file_part, _, function_part = key.rpartition(":")
+            in_file = function == function_part and filename.endswith(file_part)
+            if in_file or (not file_part and key in function):
+                totals[label] += cumulative
+    totals["whole process"] = stats.total_tt
+    print(f"where the editor's time goes (cumulative s, profile in {path}):")
+    for label, seconds in totals.items():
+        print(f"  {label:42s} {seconds:8.3f}")
+    return totals
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="PointGoal1")
@@ -264,6 +296,11 @@ def main() -> None:
         "--no-baseline", action="store_true", help="skip the host floor and the bare relay"
     )
     parser.add_argument("--json", action="store_true", help="print every figure as JSON last")
+    parser.add_argument(
+        "--profile", metavar="PATH",
+        help="run the editor's process under cProfile, save the stats to PATH and print where "
+             "its time goes (the profiler slows it: latencies of that run are not comparable)",
+    )
     parser.add_argument("--serve-relay", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -284,9 +321,10 @@ def main() -> None:
             results["relay"] = measure(
                 "bare relay", [sys.executable, __file__, "--serve-relay"], args
             )
+        profiler = ["-m", "cProfile", "-o", args.profile] if args.profile else []
         results["editor"] = measure(
             f"safety_editor ({args.sensor_sync})",
-            [sys.executable, "-m", "seditor_ros.nodes.safety_editor", "--ros-args",
+            [sys.executable, *profiler, "-m", "seditor_ros.nodes.safety_editor", "--ros-args",
              "-p", f"task:={args.task}", "-p", f"checkpoint:={path}",
              "-p", "stamped:=true", "-p", "proposal_stamped:=true",
              "-p", f"sensor_sync:={args.sensor_sync}",
@@ -295,6 +333,8 @@ def main() -> None:
         )
         if "relay" in results:
             results["targets"] = targets(results["relay"], results["editor"])
+    if args.profile:
+        results["profile"] = where_the_time_goes(args.profile)
     if args.json:
         print(json.dumps(results, indent=2))
 
