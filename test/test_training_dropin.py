@@ -85,3 +85,21 @@ def test_inconsistent_drop_in_settings_are_refused() -> None:
         make_config("dropin", "seditor", editor_inputs="goal_only")
     with pytest.raises(ValueError, match="add up to"):
         make_config("dropin", "seditor", planner_proposal_fraction=0.9)
+
+
+def test_a_margin_gate_opens_only_where_editing_helps() -> None:
+    """Absolute labels follow the critics' risk of the place; margin labels follow what
+    SE's edit buys: an editor whose edit is the proposal itself buys nothing anywhere."""
+    torch.manual_seed(0)
+    states = torch.randn(256, LAYOUT.stacked_dim)
+    proposals = torch.rand(256, 2) * 2 - 1
+    absolute = editor(safety_threshold=1e-6)
+    assert 0.1 < absolute.gate_labels(states, proposals).mean() < 0.9  # fresh critics: ±
+    margin = editor(safety_threshold=1e-6, gate_margin=0.1)
+    margin.critics.load_state_dict(absolute.critics.state_dict())
+    with torch.no_grad():  # SE's deterministic Δa = 0: the edit is the proposal
+        margin.se.head.weight.zero_()
+        margin.se.head.bias.zero_()
+    assert margin.gate_labels(states, proposals).sum() == 0
+    with pytest.raises(ValueError, match="gate_margin"):
+        make_config("dropin", "seditor", gate_margin=-0.1)

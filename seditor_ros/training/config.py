@@ -91,6 +91,12 @@ class TrainConfig:
     """Drop-in: a gate network learns from SE's inputs whether the critics find a proposal
     unsafe (Q_c(s, â) < -safety_threshold); SE's edit applies only where it opens (in
     rollouts, critic targets and deployment alike), elsewhere the proposal passes exactly."""
+    gate_margin: float = 0.0
+    """What the edit gate learns to open on. 0: where the proposal is unsafe, Q_c(s, â) <
+    -safety_threshold. > 0: where SE's deterministic edit a lowers the expected discounted
+    violating steps by more than this, Q_c(s, â) < Q_c(s, a) - gate_margin: shut wherever
+    editing buys no safety, however risky the place (the critics' baseline risk of a
+    region no longer opens it)."""
     safety_threshold: float = 0.0
     """κ: SE's safety term is min(0, Q_c(s, a) + κ) instead of Q_c(s, a), so it vanishes
     where the edited action's expected discounted violating steps are at most κ, and a safe
@@ -121,6 +127,8 @@ class TrainConfig:
             raise ValueError(f"the proposal fractions add up to {foreign}, not within [0, 1]")
         if self.edit_gate and not self.safety_threshold > 0.0:
             raise ValueError("edit_gate needs safety_threshold > 0 (what counts as unsafe)")
+        if self.gate_margin < 0.0:
+            raise ValueError(f"gate_margin must be >= 0, got {self.gate_margin}")
         if self.safety_threshold != 0.0 and self.normalize_constraint_reward:
             raise ValueError("safety_threshold is in raw Q_c units: it needs "
                              "normalize_constraint_reward=False")

@@ -243,14 +243,11 @@ class SEditor(Algorithm):
             se_loss = masked_mean(self.se_alpha.value * delta_log_prob - objective, mask)
         optimizer_step(self.se_optimizer, se_loss)
 
-        # Gate: classify from SE's inputs whether the critics find the proposal unsafe.
+        # Gate: classify from SE's inputs whether the critics find the proposal unsafe
+        # (gate_margin > 0: whether SE's edit makes it safer by more than the margin).
         gate_metrics = {}
         if self.gate is not None:
-            with torch.no_grad():
-                q_constraint = min_over_replicas(
-                    self.critics(torch.cat([states, proposal], -1))
-                )[CONSTRAINT]
-                unsafe = (q_constraint < -config.safety_threshold).float()
+            unsafe = self.gate_labels(states, proposal)
             logits = self.gate(self.se_input(states, proposal))
             gate_loss = masked_mean(
                 torch.nn.functional.binary_cross_entropy_with_logits(
@@ -280,6 +277,19 @@ class SEditor(Algorithm):
             "edit/abs_delta": masked_mean(delta.abs().mean(-1), mask).item(),
             **gate_metrics,
         }
+
+    @torch.no_grad()
+    def gate_labels(self, states: torch.Tensor, proposals: torch.Tensor) -> torch.Tensor:
+        """1 where the gate should open, from the critics (see TrainConfig.gate_margin)."""
+        def constraint_value(actions: torch.Tensor) -> torch.Tensor:
+            return min_over_replicas(self.critics(torch.cat([states, actions], -1)))[CONSTRAINT]
+
+        q_proposal = constraint_value(proposals)
+        if self.config.gate_margin == 0.0:
+            return (q_proposal < -self.config.safety_threshold).float()
+        # Open where editing helps: the proposal's risk against SE's own edit.
+        edits = self.edit(proposals, self.se.deterministic(self.se_input(states, proposals)))
+        return (q_proposal < constraint_value(edits) - self.config.gate_margin).float()
 
     def policy_tensors(self) -> dict[str, torch.Tensor]:
         gate = prefixed("gate", self.gate) if self.gate is not None else {}
