@@ -38,6 +38,7 @@ setup(
             "seditor-screen = seditor_ros.training.cli:screen_main",
             "seditor-rule-sweep = seditor_ros.training.cli:rule_sweep_main",
             "seditor-ship = seditor_ros.training.cli:ship_main",
+            "seditor-sweep = seditor_ros.training.cli:sweep_main",
         ],
     },
 )
