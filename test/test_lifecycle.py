@@ -13,6 +13,7 @@ from lifecycle_msgs.srv import ChangeState, GetState
 from test_nodes_support import SensorSource, random_readings
 
 from seditor_ros import contract
+from seditor_ros.nodes.rule_shield import ManagedRuleShield
 from seditor_ros.nodes.safety_editor import ManagedSafetyEditor
 
 LAYOUT = contract.layout_for_task("PointGoal1")
@@ -127,3 +128,31 @@ def helper_sees_no_command_topic(ros) -> bool:
     helper = ros.helper_node("observer")
     ros.spin_for(0.3)
     return helper.count_publishers("/cmd_vel") == 0
+
+
+def test_the_managed_rule_shield_commands_only_while_active(ros) -> None:
+    ros.add(ManagedRuleShield(**ros.kwargs(sensor_sync="latest")))
+    manager = Manager(ros, "rule_shield")
+    helper = ros.helper_node()
+    source = SensorSource(helper, LAYOUT)
+    proposals = helper.create_publisher(Twist, "cmd_vel_proposal", 10)
+    commands: list[Twist] = []
+    helper.create_subscription(Twist, "cmd_vel", commands.append, 10)
+    readings = random_readings(LAYOUT, np.random.default_rng(0))
+    for group in LAYOUT.groups:  # nothing in sight: the proposal passes
+        readings.ranges[group][:] = np.inf
+
+    def drive(seconds: float) -> None:
+        for _ in range(int(seconds / 0.02)):
+            source.publish(readings)
+            proposals.publish(Twist(linear=Vector3(x=0.3)))
+            ros.spin_for(0.02)
+
+    assert manager.transition(Transition.TRANSITION_CONFIGURE)
+    drive(0.3)
+    assert commands == []
+    assert manager.transition(Transition.TRANSITION_ACTIVATE)
+    drive(0.5)
+    assert any(c.linear.x > 0.2 for c in commands)
+    assert manager.transition(Transition.TRANSITION_DEACTIVATE)
+    assert ros.spin_until(lambda: commands[-1].linear.x == 0.0, 2.0)
