@@ -43,24 +43,34 @@ class Manager:
         return self._call(self.get, GetState.Request()).current_state.id
 
 
+class Stack:
+    """The rest of a robot's stack: sensors and a Twist proposal every 20 ms, and what
+    arrives on cmd_vel."""
+
+    def __init__(self, ros, proposal: Twist) -> None:
+        self.ros = ros
+        self.helper = ros.helper_node()
+        self.source = SensorSource(self.helper, LAYOUT)
+        self.proposals = self.helper.create_publisher(Twist, "cmd_vel_proposal", 10)
+        self.proposal = proposal
+        self.commands: list[Twist] = []
+        self.helper.create_subscription(Twist, "cmd_vel", self.commands.append, 10)
+        self.readings = random_readings(LAYOUT, np.random.default_rng(0))
+
+    def drive(self, seconds: float) -> None:
+        for _ in range(int(seconds / 0.02)):
+            self.source.publish(self.readings)
+            self.proposals.publish(self.proposal)
+            self.ros.spin_for(0.02)
+
+
 def test_every_transition_over_dds(ros, checkpoint: Path) -> None:
     editor = ros.add(ManagedSafetyEditor(**ros.kwargs(
         checkpoint=str(checkpoint), sensor_sync="latest", failsafe_rate=50.0,
     )))
     manager = Manager(ros, "safety_editor")
-    helper = ros.helper_node()
-    source = SensorSource(helper, LAYOUT)
-    proposals = helper.create_publisher(Twist, "cmd_vel_proposal", 10)
-    commands: list[Twist] = []
-    helper.create_subscription(Twist, "cmd_vel", commands.append, 10)
-    readings = random_readings(LAYOUT, np.random.default_rng(0))
-
-    def drive(seconds: float) -> None:
-        """Sensors and a proposal every 20 ms, as a running stack would send them."""
-        for _ in range(int(seconds / 0.02)):
-            source.publish(readings)
-            proposals.publish(Twist(linear=Vector3(x=0.3), angular=Vector3(z=0.2)))
-            ros.spin_for(0.02)
+    stack = Stack(ros, Twist(linear=Vector3(x=0.3), angular=Vector3(z=0.2)))
+    helper, commands, drive = stack.helper, stack.commands, stack.drive
 
     # Unconfigured: nothing loaded, no topics, nothing published.
     assert manager.state() == State.PRIMARY_STATE_UNCONFIGURED
@@ -133,20 +143,10 @@ def helper_sees_no_command_topic(ros) -> bool:
 def test_the_managed_rule_shield_commands_only_while_active(ros) -> None:
     ros.add(ManagedRuleShield(**ros.kwargs(sensor_sync="latest")))
     manager = Manager(ros, "rule_shield")
-    helper = ros.helper_node()
-    source = SensorSource(helper, LAYOUT)
-    proposals = helper.create_publisher(Twist, "cmd_vel_proposal", 10)
-    commands: list[Twist] = []
-    helper.create_subscription(Twist, "cmd_vel", commands.append, 10)
-    readings = random_readings(LAYOUT, np.random.default_rng(0))
+    stack = Stack(ros, Twist(linear=Vector3(x=0.3)))
+    commands, drive = stack.commands, stack.drive
     for group in LAYOUT.groups:  # nothing in sight: the proposal passes
-        readings.ranges[group][:] = np.inf
-
-    def drive(seconds: float) -> None:
-        for _ in range(int(seconds / 0.02)):
-            source.publish(readings)
-            proposals.publish(Twist(linear=Vector3(x=0.3)))
-            ros.spin_for(0.02)
+        stack.readings.ranges[group][:] = np.inf
 
     assert manager.transition(Transition.TRANSITION_CONFIGURE)
     drive(0.3)

@@ -216,7 +216,6 @@ class CommandShield(Node):
         self.latest_set = sensor_set
         proposal = self.matcher.add_set(sensor_set)
         if proposal is not None and time.monotonic() - proposal.arrival <= self.proposal_timeout:
-            self.failsafe.unmatched_since = None
             self.process(proposal, sensor_set)
 
     def on_invalid_sensors(self, problem: str) -> None:
@@ -251,7 +250,6 @@ class CommandShield(Node):
         # DDS may deliver the proposal before the sensors of its stamp: then it waits.
         sensor_set = self.matcher.add_proposal(conversions.stamp_to_ns(stamp), proposal)
         if sensor_set is not None:
-            self.failsafe.unmatched_since = None
             self.process(proposal, sensor_set)
         elif self.failsafe.unmatched_since is None:
             self.failsafe.unmatched_since = now
@@ -285,6 +283,7 @@ class CommandShield(Node):
         """Edit one proposal with one sensor set and publish the command (or zero)."""
         if not self.active:
             return
+        self.failsafe.unmatched_since = None  # this proposal has its set (or needs none)
         causes = [cause for cause in self.evaluate(time.monotonic())
                   if cause.kind != "inference_error"]  # inference is retried each proposal
         if causes or sensor_set is None:
