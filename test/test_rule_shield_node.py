@@ -5,16 +5,20 @@ safe proposal, reads no goal lidar, and fails safe naming the cause."""
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Twist, Vector3
+from geometry_msgs.msg import Twist, TwistStamped, Vector3
 from test_nodes_support import SensorSource, random_readings
 
 from seditor_ros import contract
+from seditor_ros.nodes import common
+from seditor_ros.nodes.conversions import ns_to_stamp
 from seditor_ros.nodes.rule_shield import RuleShield
 
 LAYOUT = contract.layout_for_task("PointGoal1")
+CONFIG = Path(__file__).resolve().parents[1] / "config"
 
 
 def readings_with_hazard_ahead(distance: float | None) -> contract.SensorReadings:
@@ -62,3 +66,34 @@ def test_rule_shield_node_stops_passes_and_fails_safe(ros) -> None:
     drive(readings_with_hazard_ahead(None), 0.5, seconds=1.0, skip=("imu",))
     assert commands and commands[-1].linear.x == 0.0
     assert any("older than 0.25 s on /imu" in status.message for status in statuses[-5:])
+
+
+def test_the_launch_files_shield_swap_gives_the_rule_shield_the_editors_settings(ros) -> None:
+    """launch/seditor.launch.py shield:=rule_shield: safety_editor.yaml's shared settings
+    are parameters the rule shield declares, and with them it edits the bridge's stamped
+    sensor sets and stamped proposals as the editor does (sensor_sync: stamp)."""
+    settings = common.shared_shield_parameters(CONFIG / "safety_editor.yaml")
+    assert settings["sensor_sync"] == "stamp" and settings["stamped"] is True
+    shield = ros.add(RuleShield(**ros.kwargs(task="PointGoal1", **settings)))
+    for name, value in settings.items():
+        assert shield.get_parameter(name).value == value, name
+    helper = ros.helper_node()
+    source = SensorSource(helper, LAYOUT)
+    proposals = helper.create_publisher(TwistStamped, "cmd_vel_proposal", 10)
+    commands: list[TwistStamped] = []
+    helper.create_subscription(TwistStamped, "cmd_vel", commands.append, 10)
+    stamps = []
+    for _ in range(30):
+        stamp_ns = source.publish(readings_with_hazard_ahead(None))
+        proposal = TwistStamped()
+        proposal.header.stamp = ns_to_stamp(stamp_ns)
+        proposal.twist.linear.x = 0.5
+        proposals.publish(proposal)
+        stamps.append(stamp_ns)
+        ros.spin_for(0.02)
+    assert ros.spin_until(lambda: len(commands) >= 5)
+    # Each command answers a proposal with its set's stamp and, clear, passes it through.
+    command_stamps = {c.header.stamp.sec * 10**9 + c.header.stamp.nanosec for c in commands}
+    assert command_stamps <= set(stamps)
+    passed = contract.action_to_velocity("point", contract.velocity_to_action("point", 0.5, 0.0))
+    assert all((c.twist.linear.x, c.twist.angular.z) == passed for c in commands)

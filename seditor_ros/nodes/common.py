@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
+import yaml
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -75,6 +76,21 @@ def checkpoint_path(parameter_value: str, task: str) -> Path:
     except (ImportError, LookupError, OSError):  # not found, or no AMENT_PREFIX_PATH
         # Not installed by colcon: the source tree's models/ (pip -e or a checkout).
         return Path(__file__).resolve().parents[2] / "models" / name
+
+
+EDITOR_ONLY_PARAMETERS = ("checkpoint",)
+"""safety_editor parameters that the other shields do not declare."""
+
+
+def shared_shield_parameters(editor_parameters_file: str | Path) -> dict[str, Any]:
+    """The topic, sync and fail-safe settings of a safety_editor params file, for any shield
+    (the launch file gives them to rule_shield too, so swapping shields changes nothing
+    else); without `task`, which the caller sets."""
+    document = yaml.safe_load(Path(editor_parameters_file).read_text())
+    parameters = dict(document["safety_editor"]["ros__parameters"])
+    for name in ("task", *EDITOR_ONLY_PARAMETERS):
+        parameters.pop(name, None)
+    return parameters
 
 
 class VelocityPublisher:
