@@ -4,6 +4,7 @@ checkpoint refusal."""
 
 from __future__ import annotations
 
+import gc
 import subprocess
 import sys
 import time
@@ -289,6 +290,22 @@ def test_invalid_parameters_are_refused(ros, checkpoint) -> None:
         SafetyEditor(**ros.kwargs(checkpoint=str(checkpoint), sensor_sync="exact"))
     with pytest.raises(InvalidParameterValueException, match="control_rate"):
         SafetyEditor(**ros.kwargs(checkpoint=str(checkpoint), control_rate=-5.0))
+
+
+def test_a_refused_editor_leaves_the_next_editors_logs_on_rosout(ros, checkpoint) -> None:
+    """A refused node is destroyed at once: collecting it later must not take the /rosout
+    publisher of the editor started after it (the logs a user reads the causes in)."""
+    with pytest.raises(ValueError, match="unknown task") as refusal:
+        SafetyEditor(**ros.kwargs(checkpoint=str(checkpoint), task="PointGoal7"))
+    loop = EditorLoop(ros, checkpoint)
+    del refusal
+    gc.collect()
+    assert ros.spin_until(lambda: loop.editor.count_subscribers("/rosout") > 0, 5.0)
+    for attempt in range(20):
+        loop.editor.get_logger().warning(f"still on rosout {attempt}")
+        if ros.spin_until(lambda: _count(loop.logs, "still on rosout") > 0, 0.25):
+            break
+    assert _count(loop.logs, "still on rosout") > 0
 
 
 def test_a_full_observation_editor_subscribes_to_the_goal_lidar(ros, tmp_path) -> None:

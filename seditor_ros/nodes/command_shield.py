@@ -70,6 +70,17 @@ class CommandShield(Node):
 
     def __init__(self, name: str, **node_kwargs) -> None:
         super().__init__(name, **node_kwargs)
+        try:
+            self.set_up()
+        except BaseException:
+            # Refused (a bad parameter or checkpoint): destroy the half-built node now. Left to
+            # the garbage collector, its end would take down the /rosout publisher of the next
+            # node of this name, whose logs would then vanish.
+            self.destroy_node()
+            raise
+
+    def set_up(self) -> None:
+        """Declare and check every parameter; a plain node also opens and activates."""
         self.layout = common.declare_task(self)
         self.sensor_settings = declare_sensor_settings(self, self.layout)
         self.proposal_timeout = common.declare(
