@@ -127,8 +127,10 @@ class SensorSource:
         return stamp_ns
 
 
-def random_checkpoint(directory: Path, task: str = "PointGoal1", seed: int = 0) -> Path:
-    """A checkpoint in the real format whose UM and SE do something.
+def random_checkpoint(
+    directory: Path, task: str = "PointGoal1", seed: int = 0, edit_gate: bool = False
+) -> Path:
+    """A checkpoint in the real format whose UM and SE (and gate, if asked) do something.
 
     Freshly initialised policies output exactly zero (their last layer starts at zero),
     which would make every edit the identity; seeded noise on every tensor fixes that.
@@ -138,9 +140,9 @@ def random_checkpoint(directory: Path, task: str = "PointGoal1", seed: int = 0) 
     from seditor_ros.policy.checkpoint import load_checkpoint, save_checkpoint
     from seditor_ros.policy.inference import save_initial_checkpoint
 
-    path = directory / f"{task}-seed{seed}.safetensors"
+    path = directory / f"{task}-seed{seed}{'-gated' if edit_gate else ''}.safetensors"
     if not path.exists():
-        save_initial_checkpoint(path, task, seed)
+        save_initial_checkpoint(path, task, seed, edit_gate=edit_gate)
         tensors, metadata = load_checkpoint(path)
         generator = torch.Generator().manual_seed(seed)
         noisy = {

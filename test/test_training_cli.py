@@ -4,6 +4,7 @@ import csv
 import json
 
 import numpy as np
+import pytest
 from PIL import Image
 
 from seditor_ros.policy.inference import save_initial_checkpoint
@@ -147,17 +148,30 @@ def test_screen_tries_gate_thresholds_and_ship_records_the_choice(tmp_path, caps
 
 
 def test_rule_sweep_tunes_the_rule_shield_beside_the_learned_one(
-    tmp_path, capsys, checkpoint, monkeypatch
+    tmp_path, capsys, monkeypatch
 ) -> None:
+    from test_nodes_support import random_checkpoint
+
     from seditor_ros.training import screening
     from seditor_ros.training.cli import rule_sweep_main
+
+    checkpoint = random_checkpoint(tmp_path, edit_gate=True)
+    with pytest.raises(SystemExit):  # a gate threshold for an editor without a gate
+        rule_sweep_main([str(random_checkpoint(tmp_path)), "--gate-thresholds", "0.5"])
 
     monkeypatch.setattr(screening, "RULE_GRID", {
         "time_before_collision": (0.5, 2.0), "zone_scale": (1.0,), "slowdown_ratio": (1.0,)})
     plot, out = tmp_path / "frontier.png", tmp_path / "sweep.json"
     rule_sweep_main([str(checkpoint), "--episodes", "2", "--seed", "5", "--plot", str(plot),
-                     "--json", str(out)])
+                     "--json", str(out), "--gate-thresholds", "0.01", "0.99"])
     (sweep,) = json.loads(out.read_text())
+    # The learned shield at its own knob's settings too: a gate that opens almost always
+    # edits more than one that almost never does, on the same layouts.
+    opens_often, opens_rarely = sweep["learned_settings"]
+    assert (opens_often["gate_threshold"], opens_rarely["gate_threshold"]) == (0.01, 0.99)
+    assert opens_often["mean_edit"] > opens_rarely["mean_edit"]
+    assert all(isinstance(row["dominates_every_rule"], bool)
+               for row in [sweep["learned"], *sweep["learned_settings"]])
     horizons = [row["grid"]["time_before_collision"] for row in sweep["rules"]]
     assert horizons == [0.5, 2.0]
     # Every row ran on the same layouts as no shield: the same episode count, and the
@@ -169,6 +183,23 @@ def test_rule_sweep_tunes_the_rule_shield_beside_the_learned_one(
     with Image.open(plot) as image:
         assert image.size[0] > 400
     assert "<- best" in capsys.readouterr().out
+
+
+def test_dominance_needs_no_more_violations_and_the_success_or_shorter_episodes() -> None:
+    from seditor_ros.training.screening import dominates
+
+    rule = {"violations": 2, "success_rate": 0.6, "episode_length": 400.0}
+
+    def learned(violations: int, success_rate: float, episode_length: float) -> dict:
+        return {"violations": violations, "success_rate": success_rate,
+                "episode_length": episode_length}
+
+    assert dominates(learned(2, 0.6, 500.0), rule)  # ties on both: at least as good
+    assert dominates(learned(0, 0.9, 500.0), rule)
+    assert not dominates(learned(3, 1.0, 100.0), rule)  # more violations: never
+    assert not dominates(learned(1, 0.5, 500.0), rule)  # fewer violations, less success
+    assert dominates(learned(2, 0.5, 300.0), rule)  # same violations, shorter episodes
+    assert not dominates(learned(1, 0.5, 300.0), rule)
 
 
 def test_plot_maps_where_an_editor_intervenes(tmp_path, checkpoint) -> None:

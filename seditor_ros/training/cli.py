@@ -305,10 +305,17 @@ def rule_sweep_main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=SCREENING_SEED)
     parser.add_argument("--json", type=Path, help="write every figure here")
     parser.add_argument("--plot", type=Path, default=Path("docs/shield_frontier.png"))
+    parser.add_argument("--gate-thresholds", type=float, nargs="+", default=[],
+                        help="drop-in editors: also run the learned shield at these gate "
+                             "thresholds (P(unsafe)), its own knob")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    sweeps = [sweep_rule_shield(path, args.proposals, args.episodes, args.seed)
-              for path in args.checkpoints]
+    try:
+        sweeps = [sweep_rule_shield(path, args.proposals, args.episodes, args.seed,
+                                    args.gate_thresholds)
+                  for path in args.checkpoints]
+    except ValueError as error:
+        parser.error(str(error))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(sweeps, indent=2))
@@ -316,10 +323,16 @@ def rule_sweep_main(argv: list[str] | None = None) -> None:
     for sweep in sweeps:
         print(f"{sweep['task']}, {args.proposals} proposes, {args.episodes} episodes from seed "
               f"{args.seed}: success, violating steps / episode, length x alone, stuck")
-        for name, row in (("no shield", sweep["alone"]), ("learned", sweep["learned"])):
+        learned = [(f"learned, gate threshold {row['gate_threshold']}"
+                    + (" (shipped)" if index == 0 else ""), row)
+                   for index, row in enumerate([sweep["learned"], *sweep["learned_settings"]])]
+        for name, row in [("no shield", sweep["alone"]), *learned]:
+            dominance = ("" if "dominates_every_rule" not in row else
+                         " <- dominates every rule setting" if row["dominates_every_rule"]
+                         else " (dominates not every rule setting)")
             print(f"  {name:60s} {row['success_rate']:.2f}  {row['violations_per_episode']:.2f}"
                   f"  {row['episode_length'] / sweep['alone']['episode_length']:.2f}"
-                  f"  {row['stuck_episodes']}")
+                  f"  {row['stuck_episodes']}{dominance}")
         for row in sweep["rules"]:
             best = " <- best" if row["grid"] == sweep["best_rule"] else ""
             print(f"  rule {json.dumps(row['grid']):55s} {row['success_rate']:.2f}  "

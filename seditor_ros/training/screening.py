@@ -173,27 +173,53 @@ def rule_settings(robot: str) -> list[tuple[dict, RuleShieldParameters]]:
     return settings
 
 
+def dominates(learned: dict, rule: dict) -> bool:
+    """The learned shield Pareto-dominates a rule setting on the same layouts: at least its
+    success at no more violating steps, or the same violating steps in shorter episodes."""
+    no_more_violations = learned["violations"] <= rule["violations"]
+    return no_more_violations and (
+        learned["success_rate"] >= rule["success_rate"]
+        or (learned["violations"] == rule["violations"]
+            and learned["episode_length"] < rule["episode_length"])
+    )
+
+
 def sweep_rule_shield(
-    checkpoint: Path, proposals: str, episodes: int, seed: int
+    checkpoint: Path, proposals: str, episodes: int, seed: int,
+    gate_thresholds: list[float] | None = None,
 ) -> dict:
     """The rule shield at every RULE_GRID setting behind `proposals`, the learned shield of
-    `checkpoint` and no shield on the same layouts; the best rule setting: the highest
-    success among those with >= 10x fewer violating steps per episode than no shield
-    (ties: shorter episodes), else the fewest violations."""
+    `checkpoint` (at its own gate threshold, and at each of `gate_thresholds`: the learned
+    shield's own knob, tuned as fairly as the rule's) and no shield on the same layouts.
+    The best rule setting: the highest success among those with >= 10x fewer violating
+    steps per episode than no shield (ties: shorter episodes), else the fewest violations.
+    Each learned row says whether it dominates every rule setting."""
     policy = ShieldPolicy.load(checkpoint, require_editor=True)
     task = policy.metadata["task"]
+    if gate_thresholds and policy.gate is None:
+        raise ValueError(f"{checkpoint} has no edit gate: gate thresholds do not apply")
 
     def run(shield: str, parameters: RuleShieldParameters | None = None) -> dict:
         return evaluate(policy, task, proposals, shield, episodes, seed, parameters)
 
     alone = run("none")
-    learned = run("learned")
-    learned.update(compare_to_unshielded(learned, alone))
     rules = []
     for grid, parameters in rule_settings(policy.layout.robot):
         row = run("rule", parameters)
         row.update(compare_to_unshielded(row, alone), grid=grid)
         rules.append(row)
+    shipped_threshold = policy.gate_threshold if policy.gate else None
+    thresholds = [shipped_threshold, *(gate_thresholds or [])] if policy.gate else [None]
+    learned_rows = []
+    for threshold in thresholds:
+        if threshold is not None:
+            policy.gate_threshold = threshold
+        row = run("learned")
+        row.update(compare_to_unshielded(row, alone), gate_threshold=threshold,
+                   dominates_every_rule=all(dominates(row, rule) for rule in rules))
+        learned_rows.append(row)
+    if shipped_threshold is not None:
+        policy.gate_threshold = shipped_threshold
 
     def safe_enough(row: dict) -> bool:
         return row["violations"] == 0 or row["violations_per_episode_reduction"] >= 10.0
@@ -204,8 +230,8 @@ def sweep_rule_shield(
     else:
         best = min(rules, key=lambda row: row["violations_per_episode"])
     return {"task": task, "proposals": proposals, "episodes": episodes, "seed": seed,
-            "checkpoint": str(checkpoint), "alone": alone, "learned": learned,
-            "rules": rules, "best_rule": best["grid"]}
+            "checkpoint": str(checkpoint), "alone": alone, "learned": learned_rows[0],
+            "learned_settings": learned_rows[1:], "rules": rules, "best_rule": best["grid"]}
 
 
 def plot_frontier(sweeps: list[dict], out: Path) -> None:
@@ -225,6 +251,11 @@ def plot_frontier(sweeps: list[dict], out: Path) -> None:
         best = next(r for r in rules if r["grid"] == sweep["best_rule"])
         axis.scatter(best["violations_per_episode"], best["success_rate"], c="tab:orange",
                      s=60, marker="s", label="rule shield, best")
+        settings = sweep["learned_settings"]
+        if settings:
+            axis.scatter([r["violations_per_episode"] for r in settings],
+                         [r["success_rate"] for r in settings], c="tab:cyan", s=30, marker="^",
+                         label="learned editor, other gate thresholds")
         for name, row, marker, colour in (("learned editor", sweep["learned"], "*", "tab:blue"),
                                           ("no shield", sweep["alone"], "x", "tab:red")):
             axis.scatter(row["violations_per_episode"], row["success_rate"], c=colour, s=120,
