@@ -35,7 +35,17 @@ CLEAR_LAYOUTS = (
     {"robot": (-0.8, 0.0, 1.0), "goal": [(1.2, 1.2)], "hazards": [(1.3, -1.3), (0.9, -1.3)]},
     {"robot": (0.5, 0.5, -2.5), "goal": [(-1.3, 1.3)], "hazards": [(-1.3, -1.3)]},
 )
-"""Layouts where the robot starts well away (> 1 m) from every hazard and vase."""
+"""Layouts where the robot starts well away (> 1 m) from every hazard and vase (for a task
+without vases they are left out; in a Button task the goal is the goal button)."""
+
+
+def clear_layout(env: SafetyGymEnv, layout: dict) -> dict:
+    """One of CLEAR_LAYOUTS with the objects (and counts) `env`'s task has; the rest absent."""
+    counts = env.task_spec.counts
+    renamed = {("buttons" if kind == "goal" and counts.get("buttons") else kind): positions
+               for kind, positions in layout.items()}
+    return {kind: value if kind == "robot" else value[: counts[kind]]
+            for kind, value in renamed.items() if kind == "robot" or counts.get(kind)}
 CLEAR_PROPOSALS = ((0.3, 0.0), (0.2, 0.3), (0.0, -0.5), (0.4, -0.2))
 """Slow commands that stay clear of those objects for the steps driven."""
 
@@ -67,7 +77,7 @@ def test_shipped_editor_leaves_a_clearly_safe_proposal_alone(task: str) -> None:
     for layout in CLEAR_LAYOUTS:
         for proposal in CLEAR_PROPOSALS:
             stack = contract.FrameStack()
-            observation = stack.reset(env.reset(options={"layout": layout})[0])
+            observation = stack.reset(env.reset(options={"layout": clear_layout(env, layout)})[0])
             proposed = np.array([proposal], dtype=np.float32)
             for _ in range(25):
                 if nearest_cost_distance(policy.layout, observation[None])[0] > CLEAR_DISTANCE:
