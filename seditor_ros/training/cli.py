@@ -323,13 +323,15 @@ def rule_sweep_main(argv: list[str] | None = None) -> None:
     for sweep in sweeps:
         print(f"{sweep['task']}, {args.proposals} proposes, {args.episodes} episodes from seed "
               f"{args.seed}: success, violating steps / episode, length x alone, stuck")
-        learned = [(f"learned, gate threshold {row['gate_threshold']}"
-                    + (" (shipped)" if index == 0 else ""), row)
+        learned = [("learned" if row["gate_threshold"] is None else
+                     f"learned, gate threshold {row['gate_threshold']}"
+                     + (" (shipped)" if index == 0 else ""), row)
                    for index, row in enumerate([sweep["learned"], *sweep["learned_settings"]])]
         for name, row in [("no shield", sweep["alone"]), *learned]:
-            dominance = ("" if "dominates_every_rule" not in row else
-                         " <- dominates every rule setting" if row["dominates_every_rule"]
-                         else " (dominates not every rule setting)")
+            dominance = ""
+            if name != "no shield":
+                dominance = (" <- dominates every rule setting" if row["dominates_every_rule"]
+                             else " (dominates not every rule setting)")
             print(f"  {name:60s} {row['success_rate']:.2f}  {row['violations_per_episode']:.2f}"
                   f"  {row['episode_length'] / sweep['alone']['episode_length']:.2f}"
                   f"  {row['stuck_episodes']}{dominance}")
