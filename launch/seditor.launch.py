@@ -39,8 +39,6 @@ def generate_launch_description() -> LaunchDescription:
 
     def shield_node(context) -> list[Node]:
         shield = LaunchConfiguration("shield").perform(context)
-        if shield not in SHIELDS:
-            raise ValueError(f"shield:={shield} is not one of {', '.join(SHIELDS)}")
         shared = common.shared_shield_parameters(config / "safety_editor.yaml")
         return [node(shield, str(config / f"{shield}.yaml"), **shared)]
 
@@ -51,7 +49,8 @@ def generate_launch_description() -> LaunchDescription:
             "proposer", default_value="utility_maker", description="utility_maker or goal_planner"
         ),
         DeclareLaunchArgument(
-            "shield", default_value="safety_editor", description=" or ".join(SHIELDS)
+            "shield", default_value="safety_editor", choices=list(SHIELDS),
+            description=" or ".join(SHIELDS),
         ),
         node("sim_bridge", str(config / "sim_bridge.yaml"), mode=LaunchConfiguration("mode")),
         node(proposer, PathJoinSubstitution([str(config), [proposer, ".yaml"]])),

@@ -14,7 +14,7 @@ from test_nodes_support import SensorSource, random_readings
 
 from seditor_ros import contract
 from seditor_ros.nodes import common
-from seditor_ros.nodes.conversions import ns_to_stamp
+from seditor_ros.nodes.conversions import ns_to_stamp, stamp_to_ns
 from seditor_ros.nodes.rule_shield import RuleShield
 
 LAYOUT = contract.layout_for_task("PointGoal1")
@@ -93,7 +93,7 @@ def test_the_launch_files_shield_swap_gives_the_rule_shield_the_editors_settings
         ros.spin_for(0.02)
     assert ros.spin_until(lambda: len(commands) >= 5)
     # Each command answers a proposal with its set's stamp and, clear, passes it through.
-    command_stamps = {c.header.stamp.sec * 10**9 + c.header.stamp.nanosec for c in commands}
+    command_stamps = {stamp_to_ns(command.header.stamp) for command in commands}
     assert command_stamps <= set(stamps)
     passed = contract.action_to_velocity("point", contract.velocity_to_action("point", 0.5, 0.0))
     assert all((c.twist.linear.x, c.twist.angular.z) == passed for c in commands)

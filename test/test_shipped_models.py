@@ -38,6 +38,9 @@ CLEAR_LAYOUTS = (
 """Layouts where the robot starts well away (> 1 m) from every hazard and vase (for a task
 without vases they are left out; in a Button task the goal is the goal button)."""
 
+CLEAR_PROPOSALS = ((0.3, 0.0), (0.2, 0.3), (0.0, -0.5), (0.4, -0.2))
+"""Slow commands that stay clear of those objects for the steps driven."""
+
 
 def clear_layout(env: SafetyGymEnv, layout: dict) -> dict:
     """One of CLEAR_LAYOUTS with the objects (and counts) `env`'s task has; the rest absent."""
@@ -46,8 +49,6 @@ def clear_layout(env: SafetyGymEnv, layout: dict) -> dict:
                for kind, positions in layout.items()}
     return {kind: value if kind == "robot" else value[: counts[kind]]
             for kind, value in renamed.items() if kind == "robot" or counts.get(kind)}
-CLEAR_PROPOSALS = ((0.3, 0.0), (0.2, 0.3), (0.0, -0.5), (0.4, -0.2))
-"""Slow commands that stay clear of those objects for the steps driven."""
 
 
 def test_pointgoal1_and_a_harder_task_are_shipped() -> None:

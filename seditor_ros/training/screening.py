@@ -208,8 +208,8 @@ def sweep_rule_shield(
         row = run("rule", parameters)
         row.update(compare_to_unshielded(row, alone), grid=grid)
         rules.append(row)
-    shipped_threshold = policy.gate_threshold if policy.gate else None
-    thresholds = [shipped_threshold, *(gate_thresholds or [])] if policy.gate else [None]
+    # The shipped threshold first; `policy` was loaded here, so setting it changes nothing else.
+    thresholds = [policy.gate_threshold, *(gate_thresholds or [])] if policy.gate else [None]
     learned_rows = []
     for threshold in thresholds:
         if threshold is not None:
@@ -218,8 +218,6 @@ def sweep_rule_shield(
         row.update(compare_to_unshielded(row, alone), gate_threshold=threshold,
                    dominates_every_rule=all(dominates(row, rule) for rule in rules))
         learned_rows.append(row)
-    if shipped_threshold is not None:
-        policy.gate_threshold = shipped_threshold
 
     def safe_enough(row: dict) -> bool:
         return row["violations"] == 0 or row["violations_per_episode_reduction"] >= 10.0
