@@ -45,7 +45,12 @@ from rclpy.node import Node
 from seditor_ros import contract
 from seditor_ros.nodes.command_shield import COMMAND_QOS, PROPOSAL_QUEUE_DEPTH
 from seditor_ros.nodes.common import checkpoint_path, run_node
-from seditor_ros.nodes.conversions import ns_to_stamp, sensor_messages, sensor_topic_types
+from seditor_ros.nodes.conversions import (
+    ns_to_stamp,
+    sensor_messages,
+    sensor_topic_types,
+    stamp_to_ns,
+)
 from seditor_ros.policy.inference import ShieldPolicy, save_initial_checkpoint
 from sim_bridge.world import SafetyGymEnv
 
@@ -137,7 +142,7 @@ class EditorClient:
 
     def on_command(self, message: TwistStamped) -> None:
         received = time.perf_counter()
-        key = message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
+        key = stamp_to_ns(message.header.stamp)
         if key in self.sent and key not in self.latencies:  # not a fail-safe zero
             self.latencies[key] = received - self.sent[key]
 

@@ -18,6 +18,7 @@ from std_srvs.srv import Trigger
 from test_nodes_support import RosHarness
 from visualization_msgs.msg import MarkerArray
 
+from seditor_ros.nodes import conversions
 from sim_bridge.bridge_node import SimBridge
 
 STAMPED_TOPICS = {
@@ -41,8 +42,7 @@ def forward(speed: float = 1.0, turn: float = 0.0) -> Twist:
 
 
 def _stamp_ns(message) -> int:
-    stamp = message.header.stamp
-    return stamp.sec * 10**9 + stamp.nanosec
+    return conversions.stamp_to_ns(message.header.stamp)
 
 
 @pytest.mark.parametrize("task", ["PointGoal1", "CarGoal1"])

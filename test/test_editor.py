@@ -107,7 +107,7 @@ def test_each_stamped_proposal_is_edited_with_its_own_sensor_set(ros, checkpoint
     commands: dict[int, TwistStamped] = {}
     helper.create_subscription(
         TwistStamped, "cmd_vel",
-        lambda m: commands.setdefault(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m), 10,
+        lambda m: commands.setdefault(conversions.stamp_to_ns(m.header.stamp), m), 10,
     )
     assert ros.spin_until(lambda: editor.count_publishers("scan/hazards") > 0, 5.0)
     assert not editor.get_subscriptions_info_by_topic("/scan/goal")
