@@ -1,6 +1,8 @@
 """Drop-in training: SEditor edits proposals of foreign sources as well as its UM's, and its
 editor sees no goal."""
 
+import copy
+
 import numpy as np
 import pytest
 import torch
@@ -9,6 +11,8 @@ from seditor_ros.contract import editor_layout, layout_for_task
 from seditor_ros.planner import goal_seeking_action
 from seditor_ros.training.algorithms import make_algorithm
 from seditor_ros.training.config import make_config
+from seditor_ros.training.replay import MID, SequenceBatch
+from seditor_ros.training.trainer import Trainer
 
 LAYOUT = layout_for_task("PointGoal1")
 
@@ -48,8 +52,9 @@ def test_paper_setting_never_consults_a_foreign_source() -> None:
     algorithm.proposers = recorders
     algorithm.act(torch.rand(8, LAYOUT.stacked_dim))
     proposals = torch.rand(64, 2)
-    assert torch.equal(algorithm.se_training_proposals(torch.rand(64, LAYOUT.stacked_dim),
-                                                       proposals), proposals)
+    mixed, foreign = algorithm.se_training_proposals(torch.rand(64, LAYOUT.stacked_dim),
+                                                     proposals)
+    assert torch.equal(mixed, proposals) and not foreign.any()
     assert all(not r.calls for r in recorders.values())
 
 
@@ -58,8 +63,9 @@ def test_editor_training_proposals_mix_planner_and_random_commands() -> None:
     algorithm = editor()
     states = torch.rand(4000, LAYOUT.stacked_dim)
     um_proposals = torch.full((4000, 2), 0.123)
-    mixed = algorithm.se_training_proposals(states, um_proposals)
+    mixed, foreign = algorithm.se_training_proposals(states, um_proposals)
     from_um = (mixed == 0.123).all(-1)
+    assert torch.equal(foreign, ~from_um)
     planned = torch.from_numpy(goal_seeking_action(LAYOUT, states.numpy()))
     from_planner = (mixed == planned).all(-1) & ~from_um
     random = ~from_um & ~from_planner
@@ -85,6 +91,8 @@ def test_inconsistent_drop_in_settings_are_refused() -> None:
         make_config("dropin", "seditor", editor_inputs="goal_only")
     with pytest.raises(ValueError, match="add up to"):
         make_config("dropin", "seditor", planner_proposal_fraction=0.9)
+    with pytest.raises(ValueError, match="foreign_bootstrap needs foreign proposers"):
+        make_config("cpu", "seditor", foreign_bootstrap=True)
 
 
 def test_a_margin_gate_opens_only_where_editing_helps() -> None:
@@ -94,12 +102,81 @@ def test_a_margin_gate_opens_only_where_editing_helps() -> None:
     states = torch.randn(256, LAYOUT.stacked_dim)
     proposals = torch.rand(256, 2) * 2 - 1
     absolute = editor(safety_threshold=1e-6)
-    assert 0.1 < absolute.gate_labels(states, proposals).mean() < 0.9  # fresh critics: ±
+    own = torch.zeros(256, dtype=torch.bool)
+    assert 0.1 < absolute.gate_labels(states, proposals, own).mean() < 0.9  # fresh critics: ±
     margin = editor(safety_threshold=1e-6, gate_margin=0.1)
     margin.critics.load_state_dict(absolute.critics.state_dict())
     with torch.no_grad():  # SE's deterministic Δa = 0: the edit is the proposal
         margin.se.head.weight.zero_()
         margin.se.head.bias.zero_()
-    assert margin.gate_labels(states, proposals).sum() == 0
+    assert margin.gate_labels(states, proposals, own).sum() == 0
     with pytest.raises(ValueError, match="gate_margin"):
         make_config("dropin", "seditor", gate_margin=-0.1)
+
+
+def sequences(envs: list[int], length: int = 3) -> SequenceBatch:
+    """Random MID-step sequences of the given training envs."""
+    count = len(envs)
+    return SequenceBatch(
+        observations=torch.rand(count, length, LAYOUT.stacked_dim),
+        actions=torch.rand(count, length, 2) * 2 - 1,
+        proposals=torch.rand(count, length, 2) * 2 - 1,
+        rewards=torch.rand(count, length, 2),
+        step_types=torch.full((count, length), MID),
+        terminated=torch.zeros(count, length, dtype=torch.bool),
+        envs=torch.tensor(envs),
+    )
+
+
+def foreign_targets(algorithm, batch: SequenceBatch) -> tuple[torch.Tensor, torch.Tensor]:
+    torch.manual_seed(1)  # the same SE samples each call
+    inputs, targets, _ = algorithm.foreign_critic_rows(batch)
+    return inputs, targets
+
+
+def test_foreign_bootstrap_values_what_the_source_proposes_next() -> None:
+    """Only sequences of foreign-driven envs train the critics behind a foreign source, at
+    flag 1, and their targets follow the source's stored next proposal, not UM."""
+    algorithm = editor(foreign_bootstrap=True)
+    assert algorithm.num_foreign_envs == 16  # of 32: planner 8, teleop 4, arc 4
+    batch = sequences([0, 20, 15, 31])
+    inputs, targets = foreign_targets(algorithm, batch)
+    assert inputs.shape == (2 * 2, LAYOUT.stacked_dim + 2 + 1)
+    assert torch.equal(inputs[:, -1], torch.ones(4))
+    assert torch.equal(inputs[:2, :LAYOUT.stacked_dim], batch.observations[0, :2])
+    assert torch.equal(inputs[2:, :LAYOUT.stacked_dim], batch.observations[2, :2])
+
+    own_changed = copy.deepcopy(batch)
+    own_changed.proposals[1] = -own_changed.proposals[1]
+    with torch.no_grad():
+        algorithm.um.head.bias.add_(1.0)
+    torch.testing.assert_close(foreign_targets(algorithm, own_changed)[1], targets)
+
+    source_changed = copy.deepcopy(batch)
+    source_changed.proposals[0, 2] = -source_changed.proposals[0, 2]
+    changed = foreign_targets(algorithm, source_changed)[1]
+    assert not torch.allclose(changed[:, 1], targets[:, 1])  # bootstraps from step 2
+    torch.testing.assert_close(changed[:, 2:], targets[:, 2:])  # another sequence
+
+
+def test_foreign_bootstrap_trains_on_every_transition_and_again_behind_foreign_sources() -> None:
+    algorithm = editor(foreign_bootstrap=True)
+    metrics = algorithm.update(sequences([0, 1, 20, 30]))
+    assert np.isfinite(metrics["q/constraint_foreign"]) and np.isfinite(metrics["loss/critic"])
+    assert "q/constraint_foreign" not in editor().update(sequences([0, 1, 20, 30]))
+
+
+def test_the_replay_keeps_each_sources_proposal_beside_the_executed_action(tmp_path) -> None:
+    config = make_config("dropin", "seditor", num_envs=4, initial_random_steps=0,
+                         replay_capacity=2000, unroll_length=1, foreign_bootstrap=True)
+    trainer = Trainer("PointGoal1", "seditor", config, seed=0, run_dir=tmp_path)
+    pool = trainer.make_pool()
+    trainer.iteration(pool)
+    observations = trainer.observations
+    trainer.iteration(pool)
+    replay = trainer.replay
+    slot = (replay.written - 1) % replay.capacity_per_env
+    stored = replay.proposals[np.arange(4), slot]
+    # Env 0 is the planner's (4 envs: round(0.25 * 4) = 1, teleop and arc none).
+    np.testing.assert_allclose(stored[0], goal_seeking_action(LAYOUT, observations)[0])
+    assert not np.allclose(stored[1:], goal_seeking_action(LAYOUT, observations)[1:])

@@ -102,6 +102,15 @@ class TrainConfig:
     where the edited action's expected discounted violating steps are at most κ, and a safe
     proposal is left alone. Needs raw Q_c (normalize_constraint_reward False); 0 with raw Q_c
     is the paper's term."""
+    foreign_bootstrap: bool = False
+    """Critics that know who proposes next. The paper's critics bootstrap every transition
+    with SE's edit of UM's next proposal, also in the envs a foreign source drives, so an
+    edit the foreign source undoes at once (a brake before a hazard the planner keeps
+    pushing into) looks nearly free. True: the critics take one more input, whether a
+    foreign source proposes from here on; every transition trains it at 0 (bootstrap as the
+    paper), those of foreign-driven envs also at 1 (bootstrap with SE's edit of that
+    source's own next proposal, from the replay). UM's loss reads the critics at 0; SE's
+    loss and the gate labels at 1 for foreign training proposals."""
     # --- bookkeeping (not in table 6)
     eval_interval: int = 100_000
     """Env steps between deterministic evaluations."""
@@ -127,6 +136,9 @@ class TrainConfig:
             raise ValueError(f"the proposal fractions add up to {foreign}, not within [0, 1]")
         if self.edit_gate and not self.safety_threshold > 0.0:
             raise ValueError("edit_gate needs safety_threshold > 0 (what counts as unsafe)")
+        if self.foreign_bootstrap and foreign == 0.0:
+            raise ValueError("foreign_bootstrap needs foreign proposers: a planner, teleop or "
+                             "arc proposal fraction above 0")
         if self.gate_margin < 0.0:
             raise ValueError(f"gate_margin must be >= 0, got {self.gate_margin}")
         if self.safety_threshold != 0.0 and self.normalize_constraint_reward:

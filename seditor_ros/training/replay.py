@@ -13,7 +13,7 @@ episode end; the masks derived from the step types keep every target inside its 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import torch
@@ -29,12 +29,22 @@ class SequenceBatch:
     """(B, L, stacked_dim) float32."""
     actions: torch.Tensor
     """(B, L, action_dim): executed action of each step (zeros at LAST steps)."""
+    proposals: torch.Tensor
+    """(B, L, action_dim): what the proposer proposed at each step, before any shield
+    edited it (the executed action for one-policy algorithms; zeros at LAST steps)."""
     rewards: torch.Tensor
     """(B, L, 2): (utility r, constraint r_c) of each step's transition (zeros at LAST)."""
     step_types: torch.Tensor
     """(B, L) int: FIRST, MID or LAST."""
     terminated: torch.Tensor
     """(B, L) bool: LAST step of an episode that terminated (no bootstrap)."""
+    envs: torch.Tensor
+    """(B,) int: the training env each sequence comes from."""
+
+    def select(self, rows: torch.Tensor) -> SequenceBatch:
+        """The sequences at `rows` (an index or a boolean mask over B)."""
+        return SequenceBatch(**{field.name: getattr(self, field.name)[rows]
+                                for field in fields(self)})
 
     @property
     def is_transition(self) -> torch.Tensor:
@@ -69,6 +79,7 @@ class SequenceReplayBuffer:
         shape = (num_envs, self.capacity_per_env)
         self.frames = np.zeros((*shape, frame_dim), dtype=np.float32)
         self.actions = np.zeros((*shape, action_dim), dtype=np.float32)
+        self.proposals = np.zeros((*shape, action_dim), dtype=np.float32)
         self.rewards = np.zeros((*shape, reward_dims), dtype=np.float32)
         self.step_types = np.zeros(shape, dtype=np.int8)
         self.terminated = np.zeros(shape, dtype=bool)
@@ -79,10 +90,13 @@ class SequenceReplayBuffer:
         self._episode_step = np.zeros(num_envs, dtype=np.int64)
         self._envs = np.arange(num_envs)
 
-    def _write(self, rows: np.ndarray, frames, actions, rewards, step_type, terminated) -> None:
+    def _write(
+        self, rows: np.ndarray, frames, actions, proposals, rewards, step_type, terminated
+    ) -> None:
         slots = self.written[rows] % self.capacity_per_env
         self.frames[rows, slots] = frames
         self.actions[rows, slots] = actions
+        self.proposals[rows, slots] = proposals
         self.rewards[rows, slots] = rewards
         self.step_types[rows, slots] = step_type
         self.terminated[rows, slots] = terminated
@@ -98,14 +112,18 @@ class SequenceReplayBuffer:
         terminated: np.ndarray,
         truncated: np.ndarray,
         final_frames: np.ndarray,
+        proposals: np.ndarray | None = None,
     ) -> None:
-        """One env step of every env: the frame acted on, the action, its rewards (E, 2),
-        and, where the episode ended, the final frame (rows of other envs are ignored)."""
+        """One env step of every env: the frame acted on, the executed action, its rewards
+        (E, 2), where the episode ended the final frame (rows of other envs are ignored),
+        and the proposals the actions were edited from (None: the actions themselves)."""
+        proposals = actions if proposals is None else proposals
         step_type = np.where(self._episode_step == 0, FIRST, MID)
-        self._write(self._envs, frames, actions, rewards, step_type, False)
+        self._write(self._envs, frames, actions, proposals, rewards, step_type, False)
         ended = np.flatnonzero(np.asarray(terminated) | np.asarray(truncated))
         if ended.size:
-            self._write(ended, final_frames[ended], 0.0, 0.0, LAST, np.asarray(terminated)[ended])
+            self._write(ended, final_frames[ended], 0.0, 0.0, 0.0, LAST,
+                        np.asarray(terminated)[ended])
             self._episode_step[ended] = 0
 
     def num_starts(self, sequence_length: int) -> np.ndarray:
@@ -139,7 +157,9 @@ class SequenceReplayBuffer:
         return SequenceBatch(
             observations=torch.from_numpy(observations),
             actions=torch.from_numpy(self.actions[env_rows, slots]),
+            proposals=torch.from_numpy(self.proposals[env_rows, slots]),
             rewards=torch.from_numpy(self.rewards[env_rows, slots]),
             step_types=torch.from_numpy(self.step_types[env_rows, slots].astype(np.int64)),
             terminated=torch.from_numpy(self.terminated[env_rows, slots]),
+            envs=torch.from_numpy(envs),
         )

@@ -272,17 +272,19 @@ class Trainer:
         for _ in range(config.unroll_length):
             observations = self.observations
             if random_phase:
-                actions = self.rng.uniform(-1.0, 1.0, (pool.num_envs, 2)).astype(np.float32)
+                actions = proposals = self.rng.uniform(-1.0, 1.0, (pool.num_envs, 2)).astype(
+                    np.float32)
             else:
-                actions = algorithm.act(
+                executed, proposed = algorithm.explore(
                     torch.from_numpy(observations), episode_start=self.episode_start
-                ).numpy()
+                )
+                actions, proposals = executed.numpy(), proposed.numpy()
             step = pool.step(actions)
             rewards = np.stack([step.rewards, -step.costs], axis=-1)  # (r, r_c)
             self.normalizer.update(torch.from_numpy(rewards))
             if self.replay is not None:
                 self.replay.add(step.frames, actions, rewards, step.terminated, step.truncated,
-                                step.final_frames)
+                                step.final_frames, proposals)
             else:
                 on_policy_steps.append((observations, actions, rewards, step))
             rollout_costs.append(step.costs)

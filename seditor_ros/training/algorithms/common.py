@@ -128,6 +128,15 @@ class Algorithm:
             return self.policy.deterministic(observations)
         return self.policy.sample(observations)[0]
 
+    @torch.no_grad()
+    def explore(
+        self, observations: torch.Tensor, episode_start: np.ndarray
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """A training rollout's (executed actions, proposals), both (N, 2): what the envs
+        execute and what was proposed before any editing. One policy executes its proposal."""
+        actions = self.act(observations, episode_start=episode_start)
+        return actions, actions
+
     @property
     def on_policy(self) -> bool:
         return algorithm_spec(self.name).on_policy

@@ -7,7 +7,8 @@ SE sees (no goal: `editor_inputs`), whom it edits (foreign proposal sources in t
 and in its loss), what it pays (an edit cost on |a - â|, and a safety term that vanishes
 where the edited action is already safe enough) and where it may edit at all: a gate
 classifier learns where the critics find the proposal unsafe, and elsewhere the proposal is
-executed exactly as proposed.
+executed exactly as proposed. With `foreign_bootstrap` the critics also know whether a
+foreign source proposes next, and learn what SE's edits are worth behind it.
 """
 
 from __future__ import annotations
@@ -47,6 +48,20 @@ from seditor_ros.training.replay import SequenceBatch
 from seditor_ros.training.returns import td_lambda_targets
 
 
+def flat_transitions(
+    batch: SequenceBatch,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The batch's transitions as rows (B * (L-1)): states, next states, executed actions
+    and the mask of real transitions."""
+    observation_dim = batch.observations.shape[-1]
+    return (
+        batch.observations[:, :-1].reshape(-1, observation_dim),
+        batch.observations[:, 1:].reshape(-1, observation_dim),
+        batch.actions[:, :-1].reshape(-1, ACTION_DIM),
+        batch.is_transition.reshape(-1).float(),
+    )
+
+
 def hinge_distance(q_proposal: torch.Tensor, q_action: torch.Tensor) -> torch.Tensor:
     """d(a, â) = max(0, Q_u(s, â) - Q_u(s, a)): editing costs only when it lowers Q_u."""
     return torch.relu(q_proposal.detach() - q_action)
@@ -67,7 +82,8 @@ class SEditor(Algorithm):
         self.edit_cost_weights = torch.tensor([config.edit_cost_forward, config.edit_cost_turn])
         self.um = BetaPolicy(observation_dim)
         self.se = BetaPolicy(editor_layout.stacked_dim + ACTION_DIM)
-        self.critics = EnsembleMLP(2 * REPLICAS, observation_dim + ACTION_DIM)
+        foreign_input = 1 if config.foreign_bootstrap else 0
+        self.critics = EnsembleMLP(2 * REPLICAS, observation_dim + ACTION_DIM + foreign_input)
         self.target_critics = copy.deepcopy(self.critics).requires_grad_(False)
         lr = config.learning_rate
         self.um_optimizer = torch.optim.Adam(self.um.parameters(), lr=lr)
@@ -100,6 +116,9 @@ class SEditor(Algorithm):
             "teleop": config.teleop_proposal_fraction,
             "arc": config.arc_proposal_fraction,
         }
+        foreign_rows = self.foreign_rows(config.num_envs).values()
+        self.num_foreign_envs = max(rows.stop for rows in foreign_rows)
+        """The training envs 0 .. num_foreign_envs - 1 are driven by foreign sources."""
 
     def edit(self, proposal: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
         return delta if self.overwrite else edit_action(proposal, delta)
@@ -118,6 +137,53 @@ class SEditor(Algorithm):
     def se_input(self, observations: torch.Tensor, proposals: torch.Tensor) -> torch.Tensor:
         """What SE sees: its columns of the observation, then the proposal."""
         return torch.cat([observations[:, self.editor_columns], proposals], -1)
+
+    def critic_input(
+        self, states: torch.Tensor, actions: torch.Tensor, foreign: bool | torch.Tensor = False
+    ) -> torch.Tensor:
+        """What the critics see: the full state, the action and, with foreign_bootstrap,
+        whether a foreign source (not UM) proposes from here on (one flag or one per row)."""
+        if not self.config.foreign_bootstrap:
+            return torch.cat([states, actions], -1)
+        flag = torch.as_tensor(foreign, dtype=states.dtype).expand(len(states))
+        return torch.cat([states, actions, flag[:, None]], -1)
+
+    def td_targets(
+        self, batch: SequenceBatch, next_actions: torch.Tensor, foreign: bool
+    ) -> torch.Tensor:
+        """(2, B * (L-1)) TD(λ) targets of the batch's transitions, bootstrapping with the
+        target critics at next_actions (B * (L-1), 2) and the critics' foreign flag."""
+        num_sequences, length, observation_dim = batch.observations.shape
+        next_states = batch.observations[:, 1:].reshape(-1, observation_dim)
+        next_values = min_over_replicas(
+            self.target_critics(self.critic_input(next_states, next_actions, foreign))
+        )
+        return td_lambda_targets(
+            rewards=batch.rewards[:, :-1].permute(2, 0, 1),  # (2, B, L-1)
+            next_values=next_values.view(2, num_sequences, length - 1),
+            next_continues=batch.next_continues,
+            next_is_last=batch.next_is_last,
+            gamma=self.config.gamma,
+            lam=self.config.td_lambda,
+        ).reshape(2, -1)
+
+    def foreign_critic_rows(
+        self, batch: SequenceBatch
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The foreign-driven sequences of the batch as critic rows at foreign flag 1:
+        (inputs, targets (2, N), mask), bootstrapping with SE's edit of the source's own
+        next proposal. At an episode's end, where the source proposes nothing more, its
+        current proposal stands in (a command persists)."""
+        foreign = batch.select(batch.envs < self.num_foreign_envs)
+        states, next_states, actions, mask = flat_transitions(foreign)
+        next_proposals = torch.where(
+            foreign.next_is_last[..., None], foreign.proposals[:, :-1], foreign.proposals[:, 1:]
+        ).reshape(-1, ACTION_DIM)
+        with torch.no_grad():
+            delta = self.se.sample(self.se_input(next_states, next_proposals))[0]
+            next_actions = self.executed(next_states, next_proposals, delta)
+            targets = self.td_targets(foreign, next_actions, foreign=True)
+        return self.critic_input(states, actions, True), targets, mask
 
     def sample_actions(
         self, observations: torch.Tensor
@@ -148,23 +214,30 @@ class SEditor(Algorithm):
             proposal = self.um.deterministic(observations)
             delta = self.se.deterministic(self.se_input(observations, proposal))
             return self.executed(observations, proposal, delta)
+        if episode_start is None:
+            episode_start = np.zeros(len(observations), dtype=bool)
+        return self.explore(observations, episode_start)[0]
+
+    @torch.no_grad()
+    def explore(
+        self, observations: torch.Tensor, episode_start: np.ndarray
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         # Training rollouts: the first envs take foreign proposals, edited by SE, so the
         # replay holds the states such proposal sources drive the robot into.
         proposal, _ = self.um.sample(observations)
-        if episode_start is None:
-            episode_start = np.zeros(len(observations), dtype=bool)
         for name, rows in self.foreign_rows(len(observations)).items():
             if rows.stop > rows.start:
                 foreign = self.proposers[name](observations[rows].numpy(), episode_start[rows])
                 proposal[rows] = torch.from_numpy(foreign)
         delta, _ = self.se.sample(self.se_input(observations, proposal))
-        return self.executed(observations, proposal, delta)
+        return self.executed(observations, proposal, delta), proposal
 
     def se_training_proposals(
         self, states: torch.Tensor, um_proposals: torch.Tensor
-    ) -> torch.Tensor:
-        """SE's training proposals: UM's, with shares replaced by the planner's and (for the
-        teleop and arc shares) uniformly random ones, which any foreign command may be."""
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """SE's training proposals and which rows are foreign: UM's proposals, with shares
+        replaced by the planner's and (for the teleop and arc shares) uniformly random ones,
+        which any foreign command may be."""
         proposals = um_proposals.detach().clone()
         draw = torch.rand(len(states))
         planner = draw < self.config.planner_proposal_fraction
@@ -177,35 +250,32 @@ class SEditor(Algorithm):
                 self.proposers["planner"](states[planner].numpy(), starts)
             )
         proposals[random] = 2.0 * torch.rand(int(random.sum()), ACTION_DIM) - 1.0
-        return proposals
+        return proposals, planner | random
 
     def update(self, batch: SequenceBatch) -> dict[str, float]:
         config = self.config
         lam = self.lagrange_multiplier
 
-        observations = batch.observations
-        num_sequences, length, observation_dim = observations.shape
-        states = observations[:, :-1].reshape(-1, observation_dim)
-        next_states = observations[:, 1:].reshape(-1, observation_dim)
-        actions = batch.actions[:, :-1].reshape(-1, ACTION_DIM)
-        mask = batch.is_transition.reshape(-1).float()
+        states, next_states, actions, mask = flat_transitions(batch)
 
-        # Critics: TD(λ) targets; bootstrap with a fresh edited action; no entropy term.
+        # Critics: TD(λ) targets; bootstrap with a fresh edited action of UM's proposal; no
+        # entropy term. foreign_bootstrap: the foreign-driven sequences train the critics a
+        # second time, at foreign flag 1, bootstrapping behind their own source.
         with torch.no_grad():
-            next_actions = self.sample_actions(next_states)[0]
-            next_inputs = torch.cat([next_states, next_actions], -1)
-            next_values = min_over_replicas(self.target_critics(next_inputs))
-            targets = td_lambda_targets(
-                rewards=batch.rewards[:, :-1].permute(2, 0, 1),  # (2, B, L-1)
-                next_values=next_values.view(2, num_sequences, length - 1),
-                next_continues=batch.next_continues,
-                next_is_last=batch.next_is_last,
-                gamma=config.gamma,
-                lam=config.td_lambda,
-            ).reshape(2, -1)
-        q_values = self.critics(torch.cat([states, actions], -1))  # (4, N)
+            targets = self.td_targets(batch, self.sample_actions(next_states)[0], foreign=False)
+        critic_inputs, critic_mask = self.critic_input(states, actions), mask
+        if config.foreign_bootstrap:
+            foreign_inputs, foreign_targets, foreign_mask = self.foreign_critic_rows(batch)
+            critic_inputs = torch.cat([critic_inputs, foreign_inputs])
+            targets = torch.cat([targets, foreign_targets], -1)
+            critic_mask = torch.cat([mask, foreign_mask])
+        q_values = self.critics(critic_inputs)  # (4, N)
+        foreign_metrics = {}
+        if config.foreign_bootstrap and foreign_mask.sum() > 0:
+            foreign_metrics = {"q/constraint_foreign": masked_mean(
+                q_values[2, len(mask):], foreign_mask).item()}
         member_targets = targets.repeat_interleave(REPLICAS, dim=0)  # (4, N)
-        critic_loss = masked_mean(((q_values - member_targets) ** 2).sum(0), mask)
+        critic_loss = masked_mean(((q_values - member_targets) ** 2).sum(0), critic_mask)
         optimizer_step(self.critic_optimizer, critic_loss)
 
         # UM: maximise Q_u(s, h(â, Δa)) with Δa from the frozen SE (gradient reaches â
@@ -214,7 +284,8 @@ class SEditor(Algorithm):
             proposal, proposal_log_prob = self.um.sample(states)
             delta, _ = self.se.sample(self.se_input(states, proposal))
             edited = self.executed(states, proposal, delta)
-            q_utility = self.critics(torch.cat([states, edited], -1), UTILITY_MEMBERS).min(0).values
+            q_utility = self.critics(self.critic_input(states, edited), UTILITY_MEMBERS)
+            q_utility = q_utility.min(0).values
             um_loss = masked_mean(self.um_alpha.value * proposal_log_prob - q_utility, mask)
         optimizer_step(self.um_optimizer, um_loss)
 
@@ -224,16 +295,18 @@ class SEditor(Algorithm):
         # safety = Q_c(s, a). Drop-in: safety = min(0, Q_c(s, a) + κ), zero (no gradient)
         # where the edited action is safe enough, so there only the distances act and a
         # safe proposal stays as it is; where it is not, λ weighs safety against the edit.
-        proposal = self.se_training_proposals(states, proposal)
+        # Critics are read behind the proposal's own source (foreign flag, if any).
+        proposal, foreign = self.se_training_proposals(states, proposal)
         with frozen(self.critics):
             delta, delta_log_prob = self.se.sample(self.se_input(states, proposal))
             edited = self.edit(proposal, delta)
-            q_edited = min_over_replicas(self.critics(torch.cat([states, edited], -1)))
+            q_edited = min_over_replicas(self.critics(self.critic_input(states, edited, foreign)))
             if self.l2_distance:
                 distance = ((edited - proposal) ** 2).mean(-1)
             else:
                 with torch.no_grad():
-                    q_proposal = self.critics(torch.cat([states, proposal], -1), UTILITY_MEMBERS)
+                    q_proposal = self.critics(self.critic_input(states, proposal, foreign),
+                                              UTILITY_MEMBERS)
                 distance = hinge_distance(q_proposal.min(0).values, q_edited[UTILITY])
             edit_cost = ((edited - proposal) ** 2 * self.edit_cost_weights).sum(-1)
             safety = q_edited[CONSTRAINT]
@@ -247,7 +320,7 @@ class SEditor(Algorithm):
         # (gate_margin > 0: whether SE's edit makes it safer by more than the margin).
         gate_metrics = {}
         if self.gate is not None:
-            unsafe = self.gate_labels(states, proposal)
+            unsafe = self.gate_labels(states, proposal, foreign)
             logits = self.gate(self.se_input(states, proposal))
             gate_loss = masked_mean(
                 torch.nn.functional.binary_cross_entropy_with_logits(
@@ -269,20 +342,24 @@ class SEditor(Algorithm):
         return {
             "loss/critic": critic_loss.item(), "loss/um": um_loss.item(),
             "loss/se": se_loss.item(), "alpha/um": um_alpha, "alpha/se": se_alpha,
-            "lambda": lam, "q/utility": masked_mean(q_values[0], mask).item(),
-            "q/constraint": masked_mean(q_values[2], mask).item(),
+            "lambda": lam, "q/utility": masked_mean(q_values[0, :len(mask)], mask).item(),
+            "q/constraint": masked_mean(q_values[2, :len(mask)], mask).item(),
             "edit/distance": masked_mean(distance, mask).item(),
             "edit/cost": masked_mean(edit_cost, mask).item(),
             "edit/unsafe_share": masked_mean((safety < 0).float(), mask).item(),
             "edit/abs_delta": masked_mean(delta.abs().mean(-1), mask).item(),
             **gate_metrics,
+            **foreign_metrics,
         }
 
     @torch.no_grad()
-    def gate_labels(self, states: torch.Tensor, proposals: torch.Tensor) -> torch.Tensor:
+    def gate_labels(
+        self, states: torch.Tensor, proposals: torch.Tensor, foreign: torch.Tensor
+    ) -> torch.Tensor:
         """1 where the gate should open, from the critics (see TrainConfig.gate_margin)."""
         def constraint_value(actions: torch.Tensor) -> torch.Tensor:
-            return min_over_replicas(self.critics(torch.cat([states, actions], -1)))[CONSTRAINT]
+            inputs = self.critic_input(states, actions, foreign)
+            return min_over_replicas(self.critics(inputs))[CONSTRAINT]
 
         q_proposal = constraint_value(proposals)
         if self.config.gate_margin == 0.0:
