@@ -54,13 +54,15 @@ def command_line(pid: int) -> str:
 
 class Descendants(threading.Thread):
     """Records every process below `root` ((pid, start time): a reused pid is another
-    process) until stopped, so that orphans, re-parented to init, are still known."""
+    process) until stopped, so that orphans, re-parented to init, are still known. The
+    command line is re-read while the process lives: one caught between fork and exec
+    shows its parent's command first (under load, often)."""
 
     def __init__(self, root: int) -> None:
         super().__init__(daemon=True)
         self.root, self.running = root, True
         self.seen: dict[tuple[int, str], str] = {}
-        """(pid, start time) -> its command line when first seen."""
+        """(pid, start time) -> its command line when last seen alive."""
         self.start()
 
     def run(self) -> None:
@@ -71,8 +73,9 @@ class Descendants(threading.Thread):
                 frontier = {pid for pid, (parent, _) in table.items() if parent in frontier}
                 below |= frontier
             for pid in below:
-                if (pid, table[pid][1]) not in self.seen:
-                    self.seen[pid, table[pid][1]] = command_line(pid)
+                command = command_line(pid)
+                if command or (pid, table[pid][1]) not in self.seen:
+                    self.seen[pid, table[pid][1]] = command
             time.sleep(0.05)
 
     def stop(self) -> None:
