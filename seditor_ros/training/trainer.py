@@ -272,8 +272,8 @@ class Trainer:
         for _ in range(config.unroll_length):
             observations = self.observations
             if random_phase:
-                actions = proposals = self.rng.uniform(-1.0, 1.0, (pool.num_envs, 2)).astype(
-                    np.float32)
+                actions = self.rng.uniform(-1.0, 1.0, (pool.num_envs, 2)).astype(np.float32)
+                proposals = actions
             else:
                 executed, proposed = algorithm.explore(
                     torch.from_numpy(observations), episode_start=self.episode_start

@@ -149,12 +149,16 @@ class SEditor(Algorithm):
         return torch.cat([states, actions, flag[:, None]], -1)
 
     def td_targets(
-        self, batch: SequenceBatch, next_actions: torch.Tensor, foreign: bool
+        self,
+        batch: SequenceBatch,
+        next_states: torch.Tensor,
+        next_actions: torch.Tensor,
+        foreign: bool,
     ) -> torch.Tensor:
         """(2, B * (L-1)) TD(λ) targets of the batch's transitions, bootstrapping with the
-        target critics at next_actions (B * (L-1), 2) and the critics' foreign flag."""
-        num_sequences, length, observation_dim = batch.observations.shape
-        next_states = batch.observations[:, 1:].reshape(-1, observation_dim)
+        target critics at (next_states, next_actions) (flat_transitions' rows) and the
+        critics' foreign flag."""
+        num_sequences, length = batch.step_types.shape
         next_values = min_over_replicas(
             self.target_critics(self.critic_input(next_states, next_actions, foreign))
         )
@@ -182,7 +186,7 @@ class SEditor(Algorithm):
         with torch.no_grad():
             delta = self.se.sample(self.se_input(next_states, next_proposals))[0]
             next_actions = self.executed(next_states, next_proposals, delta)
-            targets = self.td_targets(foreign, next_actions, foreign=True)
+            targets = self.td_targets(foreign, next_states, next_actions, foreign=True)
         return self.critic_input(states, actions, True), targets, mask
 
     def sample_actions(
@@ -262,7 +266,8 @@ class SEditor(Algorithm):
         # entropy term. foreign_bootstrap: the foreign-driven sequences train the critics a
         # second time, at foreign flag 1, bootstrapping behind their own source.
         with torch.no_grad():
-            targets = self.td_targets(batch, self.sample_actions(next_states)[0], foreign=False)
+            next_actions = self.sample_actions(next_states)[0]
+            targets = self.td_targets(batch, next_states, next_actions, foreign=False)
         critic_inputs, critic_mask = self.critic_input(states, actions), mask
         if config.foreign_bootstrap:
             foreign_inputs, foreign_targets, foreign_mask = self.foreign_critic_rows(batch)
@@ -271,9 +276,10 @@ class SEditor(Algorithm):
             critic_mask = torch.cat([mask, foreign_mask])
         q_values = self.critics(critic_inputs)  # (4, N)
         foreign_metrics = {}
-        if config.foreign_bootstrap and foreign_mask.sum() > 0:
+        foreign_rows = slice(len(mask), None)  # empty without foreign_bootstrap
+        if critic_mask[foreign_rows].sum() > 0:
             foreign_metrics = {"q/constraint_foreign": masked_mean(
-                q_values[2, len(mask):], foreign_mask).item()}
+                q_values[2, foreign_rows], critic_mask[foreign_rows]).item()}
         member_targets = targets.repeat_interleave(REPLICAS, dim=0)  # (4, N)
         critic_loss = masked_mean(((q_values - member_targets) ** 2).sum(0), critic_mask)
         optimizer_step(self.critic_optimizer, critic_loss)
