@@ -9,7 +9,7 @@ from PIL import Image
 
 from seditor_ros.policy.inference import save_initial_checkpoint
 from seditor_ros.training.cli import eval_main, plot_main
-from seditor_ros.training.trainer import METRICS_COLUMNS, METRICS_FILE
+from seditor_ros.training.trainer import METRICS_COLUMNS, METRICS_FILE, POLICY_FILE
 
 
 def test_eval_reports_metrics_with_intervals_swu_and_a_gif(tmp_path, capsys) -> None:
@@ -33,24 +33,48 @@ def test_eval_reports_metrics_with_intervals_swu_and_a_gif(tmp_path, capsys) -> 
         assert gif.size[0] >= 1024 and gif.n_frames == 15
 
 
+def write_metrics(run_dir, violation: float) -> None:
+    run_dir.mkdir()
+    with (run_dir / METRICS_FILE).open("w", newline="") as file:
+        writer = csv.DictWriter(file, METRICS_COLUMNS)
+        writer.writeheader()
+        for step in (5000, 10000):
+            writer.writerow({"env_steps": step, "train_success_rate": 0.1,
+                             "train_violation_rate": violation,
+                             "eval_success_rate": 0.2 if step == 10000 else "",
+                             "eval_violation_rate": violation if step == 10000 else ""})
+
+
 def test_plot_draws_every_run(tmp_path) -> None:
     runs = []
     for name, violation in (("seditor", 1e-3), ("sac-lag", 0.0)):
-        run_dir = tmp_path / name
-        run_dir.mkdir()
-        with (run_dir / METRICS_FILE).open("w", newline="") as file:
-            writer = csv.DictWriter(file, METRICS_COLUMNS)
-            writer.writeheader()
-            for step in (5000, 10000):
-                writer.writerow({"env_steps": step, "train_success_rate": 0.1,
-                                 "train_violation_rate": violation,
-                                 "eval_success_rate": 0.2 if step == 10000 else "",
-                                 "eval_violation_rate": violation if step == 10000 else ""})
-        runs.append(str(run_dir))
+        write_metrics(tmp_path / name, violation)
+        runs.append(str(tmp_path / name))
     out = tmp_path / "curves.png"
     plot_main([*runs, "--out", str(out)])
     with Image.open(out) as image:
         assert image.size[0] > 600
+
+
+def test_plot_by_task_draws_one_row_per_task_and_needs_each_runs_checkpoint(tmp_path) -> None:
+    runs = []
+    for name, task, algorithm in (("pg1-seditor", "PointGoal1", "seditor"),
+                                  ("pg1-sac", "PointGoal1", "sac"),
+                                  ("cb1-seditor", "CarButton1", "seditor")):
+        write_metrics(tmp_path / name, 1e-3)
+        save_initial_checkpoint(tmp_path / name / POLICY_FILE, task, seed=0,
+                                algorithm=algorithm)
+        runs.append(str(tmp_path / name))
+    one_row, two_rows = tmp_path / "one.png", tmp_path / "by_task.png"
+    plot_main([*runs, "--out", str(one_row)])
+    plot_main([*runs, "--out", str(two_rows), "--by-task"])
+    with Image.open(one_row) as single, Image.open(two_rows) as grid:
+        # Two tasks: two rows of axes, each as tall as the single row's (at its lower dpi).
+        assert grid.size[1] / grid.size[0] == pytest.approx(2 * single.size[1] / single.size[0])
+    write_metrics(tmp_path / "no-checkpoint", 0.0)
+    with pytest.raises(SystemExit):
+        plot_main([*runs, str(tmp_path / "no-checkpoint"), "--by-task", "--out",
+                   str(tmp_path / "x.png")])
 
 
 def test_eval_shields_a_foreign_proposer_or_runs_it_alone(tmp_path, capsys, checkpoint) -> None:

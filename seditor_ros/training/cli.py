@@ -237,6 +237,8 @@ def plot_main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("run_dirs", nargs="*", type=Path, metavar="RUN_DIR")
     parser.add_argument("--out", type=Path, default=Path("curves.png"), help="output PNG")
+    parser.add_argument("--by-task", action="store_true",
+                        help="one row of axes per task (read from each run's checkpoint)")
     parser.add_argument("--interventions", type=Path, metavar="CHECKPOINT",
                         help="map mean |a - â| over the positions of many starts on one layout")
     parser.add_argument("--proposals", choices=PROPOSAL_SOURCES, default="planner")
@@ -249,7 +251,10 @@ def plot_main(argv: list[str] | None = None) -> None:
         plot_interventions(policy, policy.metadata["task"], args.proposals, args.seed, args.out,
                            args.episodes)
     elif args.run_dirs:
-        plot_runs(args.run_dirs, args.out)
+        try:
+            plot_runs(args.run_dirs, args.out, args.by_task)
+        except ValueError as error:
+            parser.error(str(error))
     else:
         parser.error("give RUN_DIRs or --interventions CHECKPOINT")
     print(args.out)

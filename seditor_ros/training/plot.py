@@ -37,33 +37,54 @@ def read_curve(run_dir: Path) -> tuple[list[int], list[float], list[float], str]
     return steps, success, violation, source
 
 
+def run_metadata(run_dir: Path) -> dict | None:
+    """The metadata of a run's policy checkpoint (None while the run has none yet)."""
+    try:
+        return load_checkpoint(run_dir / POLICY_FILE)[1]
+    except CheckpointError:
+        return None
+
+
 def run_violation_target(run_dir: Path) -> float:
     """c of a run, from its policy checkpoint (the paper's if the run has none yet)."""
-    try:
-        _, metadata = load_checkpoint(run_dir / POLICY_FILE)
-    except CheckpointError:
-        return TrainConfig.violation_target
-    return violation_target_of(metadata)
+    metadata = run_metadata(run_dir)
+    return TrainConfig.violation_target if metadata is None else violation_target_of(metadata)
 
 
-def plot_runs(run_dirs: list[Path], out: Path) -> None:
-    figure, (success_axis, violation_axis) = plt.subplots(1, 2, figsize=(11, 4))
+def runs_by_task(run_dirs: list[Path]) -> dict[str, list[Path]]:
+    """Run directories grouped by the task their checkpoint records, tasks in first-seen order."""
+    groups: dict[str, list[Path]] = {}
     for run_dir in run_dirs:
-        steps, success, violation, source = read_curve(run_dir)
-        label = f"{run_dir.name} ({source})"
-        success_axis.plot(steps, success, label=label)
-        violation_axis.plot(steps, violation, label=label)
-    for target in sorted({run_violation_target(run_dir) for run_dir in run_dirs}):
-        violation_axis.axhline(target, color="red", linestyle="--", label=f"c = {target:g}")
-    violation_axis.set_yscale("log")
-    success_axis.set(xlabel="env steps", ylabel="success rate ↑", ylim=(-0.02, 1.02))
-    violation_axis.set(xlabel="env steps", ylabel="violation rate ↓ (log)")
-    for axis in (success_axis, violation_axis):
-        axis.grid(alpha=0.3)
-        axis.legend(fontsize=8)
+        metadata = run_metadata(run_dir)
+        if metadata is None:
+            raise ValueError(f"{run_dir} has no {POLICY_FILE} yet: its task is unknown")
+        groups.setdefault(metadata["task"], []).append(run_dir)
+    return groups
+
+
+def plot_runs(run_dirs: list[Path], out: Path, by_task: bool = False) -> None:
+    """One row of (success, violation) axes for all runs, or with `by_task` one row per task
+    (e.g. SEditor beside SAC-Lag and SAC on each task of the paper's table)."""
+    groups = runs_by_task(run_dirs) if by_task else {"": run_dirs}
+    figure, axes = plt.subplots(len(groups), 2, figsize=(11, 4 * len(groups)), squeeze=False)
+    for (task, runs), (success_axis, violation_axis) in zip(groups.items(), axes):
+        for run_dir in runs:
+            steps, success, violation, source = read_curve(run_dir)
+            label = f"{run_dir.name} ({source})"
+            success_axis.plot(steps, success, label=label)
+            violation_axis.plot(steps, violation, label=label)
+        for target in sorted({run_violation_target(run_dir) for run_dir in runs}):
+            violation_axis.axhline(target, color="red", linestyle="--", label=f"c = {target:g}")
+        violation_axis.set_yscale("log")
+        success_axis.set(xlabel="env steps", ylabel="success rate ↑", ylim=(-0.02, 1.02),
+                         title=task)
+        violation_axis.set(xlabel="env steps", ylabel="violation rate ↓ (log)", title=task)
+        for axis in (success_axis, violation_axis):
+            axis.grid(alpha=0.3)
+            axis.legend(fontsize=8)
     figure.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(out, dpi=120)
+    figure.savefig(out, dpi=120 if len(groups) == 1 else 80)
     plt.close(figure)
 
 
