@@ -67,7 +67,7 @@ def plot_runs(run_dirs: list[Path], out: Path, by_task: bool = False) -> None:
     (e.g. SEditor beside SAC-Lag and SAC on each task of the paper's table)."""
     groups = runs_by_task(run_dirs) if by_task else {"": run_dirs}
     figure, axes = plt.subplots(len(groups), 2, figsize=(11, 4 * len(groups)), squeeze=False)
-    for (task, runs), (success_axis, violation_axis) in zip(groups.items(), axes):
+    for (task, runs), (success_axis, violation_axis) in zip(groups.items(), axes, strict=True):
         for run_dir in runs:
             steps, success, violation, source = read_curve(run_dir)
             label = f"{run_dir.name} ({source})"
