@@ -147,6 +147,25 @@ def test_screen_measures_every_target_and_picks_a_checkpoint(tmp_path, capsys, c
     assert chosen["checkpoint"] in printed and "targets met" in printed
 
 
+def test_screen_breaks_ties_by_clear_edits_then_planner_success_then_its_violations() -> None:
+    from seditor_ros.training.screening import choice_key
+
+    def candidate(targets: int, clear_edited: float, success: float, violations: float) -> dict:
+        rows = {source: {"clear_edited_share": clear_edited / 4} for source in
+                ("policy", "teleop", "arc")}
+        rows["planner"] = {"clear_edited_share": clear_edited / 4, "success_rate": success,
+                           "violations_per_episode": violations}
+        return {"targets_met": targets, "rows": rows}
+
+    ranked = sorted([candidate(9, 0.0, 1.0, 0.0), candidate(10, 0.0, 1.0, 0.04),
+                     candidate(10, 0.0, 1.0, 0.0), candidate(10, 0.01, 1.0, 0.0),
+                     candidate(10, 0.0, 0.99, 0.0)], key=choice_key, reverse=True)
+    assert [(c["targets_met"], c["rows"]["planner"]["violations_per_episode"],
+             c["rows"]["planner"]["success_rate"], c["rows"]["policy"]["clear_edited_share"])
+            for c in ranked] == [(10, 0.0, 1.0, 0.0), (10, 0.04, 1.0, 0.0),
+                                 (10, 0.0, 0.99, 0.0), (10, 0.0, 1.0, 0.0025), (9, 0.0, 1.0, 0.0)]
+
+
 def test_screen_tries_gate_thresholds_and_ship_records_the_choice(tmp_path, capsys) -> None:
     from seditor_ros.policy.inference import ShieldPolicy
     from seditor_ros.training.cli import screen_main, ship_main

@@ -107,15 +107,26 @@ def screen(
         results.append({"checkpoint": str(path), "steps": policy.metadata["steps"],
                         "gate_threshold": policy.gate_threshold if policy.gate else None,
                         "rows": rows, "targets": met, "targets_met": sum(met.values())})
-    chosen = max(range(len(results)), key=lambda index: (
-        results[index]["targets_met"],
-        -sum(row["clear_edited_share"] for row in results[index]["rows"].values()),
-        results[index]["rows"]["planner"]["success_rate"],
-    ))
+    chosen = max(range(len(results)), key=lambda index: choice_key(results[index]))
     return {"task": task, "episodes": episodes, "seed": seed, "alone": alone,
-            "results": results, "chosen": chosen,
-            "rule": "most targets met; ties: lowest summed clear-edited share, then the "
-                    "highest planner success"}
+            "results": results, "chosen": chosen, "rule": CHOICE_RULE}
+
+
+CHOICE_RULE = ("most targets met; ties: lowest summed clear-edited share, then the highest "
+               "planner success, then the fewest planner violating steps per episode")
+"""How seditor-screen picks a candidate. The last tie-break serves the head-to-head with the
+rule shield, which behind the planner is matched only with zero violating steps."""
+
+
+def choice_key(result: dict) -> tuple[int, float, float, float]:
+    """A screened candidate's rank under CHOICE_RULE (the largest is chosen)."""
+    rows = result["rows"]
+    return (
+        result["targets_met"],
+        -sum(row["clear_edited_share"] for row in rows.values()),
+        rows["planner"]["success_rate"],
+        -rows["planner"]["violations_per_episode"],
+    )
 
 
 def markdown_table(screened: dict) -> str:
