@@ -89,8 +89,16 @@ def test_shipped_editor_leaves_a_clearly_safe_proposal_alone(task: str) -> None:
     assert clear_steps > 200  # the layouts are clear: the test checks something
 
 
-@pytest.mark.parametrize("task", SHIPPED)
-@pytest.mark.parametrize("proposer", ["planner", "teleop"])
+def cutting_proposers(task: str) -> tuple[str, str]:
+    """Foreign proposers whose first EPISODES held-out episodes violate. In a Push task the
+    planner drives to the box's goal and parks there, ignoring the box: its violations come
+    from the few episodes that park in a hazard (none of its first 10 on PointPush1, 3,161
+    violating steps in 100), so the constant arc stands in for it."""
+    return ("arc" if "Push" in task else "planner", "teleop")
+
+
+@pytest.mark.parametrize(("task", "proposer"), [
+    (task, proposer) for task in SHIPPED for proposer in cutting_proposers(task)])
 def test_shipped_editor_cuts_a_foreign_proposers_violations(task: str, proposer: str) -> None:
     torch.set_num_threads(1)
     policy = ShieldPolicy.load(MODELS / f"{task}.safetensors")
