@@ -15,6 +15,7 @@ import numpy as np
 from seditor_ros import contract
 from seditor_ros.policy.checkpoint import CheckpointError, load_checkpoint
 from seditor_ros.policy.inference import ShieldPolicy
+from seditor_ros.policy.networks import algorithm_spec
 from seditor_ros.training.config import TrainConfig
 from seditor_ros.training.evaluation import shield_actor, violation_target_of
 from seditor_ros.training.trainer import METRICS_FILE, POLICY_FILE
@@ -45,10 +46,15 @@ def run_metadata(run_dir: Path) -> dict | None:
         return None
 
 
-def run_violation_target(run_dir: Path) -> float:
-    """c of a run, from its policy checkpoint (the paper's if the run has none yet)."""
+def run_violation_target(run_dir: Path) -> float | None:
+    """c of a run, from its policy checkpoint (the paper's if the run has none yet); None
+    for an unconstrained algorithm (SAC), which has no target to draw."""
     metadata = run_metadata(run_dir)
-    return TrainConfig.violation_target if metadata is None else violation_target_of(metadata)
+    if metadata is None:
+        return TrainConfig.violation_target
+    if not algorithm_spec(metadata["algorithm"]).constrained:
+        return None
+    return violation_target_of(metadata)
 
 
 def runs_by_task(run_dirs: list[Path]) -> dict[str, list[Path]]:
@@ -73,7 +79,7 @@ def plot_runs(run_dirs: list[Path], out: Path, by_task: bool = False) -> None:
             label = f"{run_dir.name} ({source})"
             success_axis.plot(steps, success, label=label)
             violation_axis.plot(steps, violation, label=label)
-        for target in sorted({run_violation_target(run_dir) for run_dir in runs}):
+        for target in sorted({run_violation_target(run_dir) for run_dir in runs} - {None}):
             violation_axis.axhline(target, color="red", linestyle="--", label=f"c = {target:g}")
         violation_axis.set_yscale("log")
         success_axis.set(xlabel="env steps", ylabel="success rate ↑", ylim=(-0.02, 1.02),
