@@ -34,6 +34,7 @@ def test_eval_reports_metrics_with_intervals_swu_and_a_gif(tmp_path, capsys) -> 
 
 
 def write_metrics(run_dir, violation: float) -> None:
+    """A metrics.csv in the trainer's format: two rows, the second with a periodic evaluation."""
     run_dir.mkdir()
     with (run_dir / METRICS_FILE).open("w", newline="") as file:
         writer = csv.DictWriter(file, METRICS_COLUMNS)

@@ -90,6 +90,7 @@ def plot_runs(run_dirs: list[Path], out: Path, by_task: bool = False) -> None:
             axis.legend(fontsize=8)
     figure.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
+    # A lower resolution keeps a figure of many task rows at a few hundred kB.
     figure.savefig(out, dpi=120 if len(groups) == 1 else 80)
     plt.close(figure)
 
