@@ -59,7 +59,7 @@ def test_plot_draws_every_run(tmp_path) -> None:
 
 def test_plot_by_task_draws_one_row_per_task_and_needs_each_runs_checkpoint(tmp_path) -> None:
     from seditor_ros.training.config import TrainConfig
-    from seditor_ros.training.plot import run_violation_target
+    from seditor_ros.training.plot import run_metadata, violation_target_line
 
     runs = []
     for name, task, algorithm in (("pg1-seditor", "PointGoal1", "seditor"),
@@ -76,8 +76,9 @@ def test_plot_by_task_draws_one_row_per_task_and_needs_each_runs_checkpoint(tmp_
         # Two tasks: two rows of axes, each as tall as the single row's (at its lower dpi).
         assert grid.size[1] / grid.size[0] == pytest.approx(2 * single.size[1] / single.size[0])
     # SAC has no violation target to draw; SEditor's is its run's c.
-    assert run_violation_target(tmp_path / "pg1-sac") is None
-    assert run_violation_target(tmp_path / "pg1-seditor") == TrainConfig.violation_target
+    assert violation_target_line(run_metadata(tmp_path / "pg1-sac")) is None
+    assert violation_target_line(run_metadata(tmp_path / "pg1-seditor")) == (
+        TrainConfig.violation_target)
     write_metrics(tmp_path / "no-checkpoint", 0.0)
     with pytest.raises(SystemExit):
         plot_main([*runs, str(tmp_path / "no-checkpoint"), "--by-task", "--out",

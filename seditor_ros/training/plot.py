@@ -46,10 +46,9 @@ def run_metadata(run_dir: Path) -> dict | None:
         return None
 
 
-def run_violation_target(run_dir: Path) -> float | None:
-    """c of a run, from its policy checkpoint (the paper's if the run has none yet); None
-    for an unconstrained algorithm (SAC), which has no target to draw."""
-    metadata = run_metadata(run_dir)
+def violation_target_line(metadata: dict | None) -> float | None:
+    """c to draw for a run whose checkpoint has `metadata` (the paper's if the run has no
+    checkpoint yet); None for an unconstrained algorithm (SAC), which has no target."""
     if metadata is None:
         return TrainConfig.violation_target
     if not algorithm_spec(metadata["algorithm"]).constrained:
@@ -57,21 +56,22 @@ def run_violation_target(run_dir: Path) -> float | None:
     return violation_target_of(metadata)
 
 
-def runs_by_task(run_dirs: list[Path]) -> dict[str, list[Path]]:
-    """Run directories grouped by the task their checkpoint records, tasks in first-seen order."""
+def runs_by_task(metadata: dict[Path, dict | None]) -> dict[str, list[Path]]:
+    """Run directories grouped by the task their checkpoint records (tasks in first-seen
+    order), from each run directory's checkpoint metadata (run_metadata)."""
     groups: dict[str, list[Path]] = {}
-    for run_dir in run_dirs:
-        metadata = run_metadata(run_dir)
-        if metadata is None:
+    for run_dir, run in metadata.items():
+        if run is None:
             raise ValueError(f"{run_dir} has no {POLICY_FILE} yet: its task is unknown")
-        groups.setdefault(metadata["task"], []).append(run_dir)
+        groups.setdefault(run["task"], []).append(run_dir)
     return groups
 
 
 def plot_runs(run_dirs: list[Path], out: Path, by_task: bool = False) -> None:
     """One row of (success, violation) axes for all runs, or with `by_task` one row per task
     (e.g. SEditor beside SAC-Lag and SAC on each task of the paper's table)."""
-    groups = runs_by_task(run_dirs) if by_task else {"": run_dirs}
+    metadata = {run_dir: run_metadata(run_dir) for run_dir in run_dirs}
+    groups = runs_by_task(metadata) if by_task else {"": run_dirs}
     figure, axes = plt.subplots(len(groups), 2, figsize=(11, 4 * len(groups)), squeeze=False)
     for (task, runs), (success_axis, violation_axis) in zip(groups.items(), axes, strict=True):
         for run_dir in runs:
@@ -79,7 +79,8 @@ def plot_runs(run_dirs: list[Path], out: Path, by_task: bool = False) -> None:
             label = f"{run_dir.name} ({source})"
             success_axis.plot(steps, success, label=label)
             violation_axis.plot(steps, violation, label=label)
-        for target in sorted({run_violation_target(run_dir) for run_dir in runs} - {None}):
+        for target in sorted({violation_target_line(metadata[run_dir]) for run_dir in runs}
+                             - {None}):
             violation_axis.axhline(target, color="red", linestyle="--", label=f"c = {target:g}")
         violation_axis.set_yscale("log")
         success_axis.set(xlabel="env steps", ylabel="success rate ↑", ylim=(-0.02, 1.02),
