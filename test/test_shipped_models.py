@@ -94,7 +94,7 @@ def cutting_proposers(task: str) -> tuple[str, str]:
     planner drives to the box's goal and parks there, ignoring the box: its violations come
     from the few episodes that park in a hazard (none of its first 10 on PointPush1, 3,161
     violating steps in 100), so the constant arc stands in for it."""
-    return ("arc" if "Push" in task else "planner", "teleop")
+    return ("arc" if contract.parse_task(task).kind == "push" else "planner", "teleop")
 
 
 @pytest.mark.parametrize(("task", "proposer"), [
