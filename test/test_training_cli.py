@@ -155,7 +155,7 @@ def test_screen_measures_every_target_and_picks_a_checkpoint(tmp_path, capsys, c
     assert chosen["checkpoint"] in printed and "targets met" in printed
 
 
-def test_screen_breaks_ties_by_clear_edits_then_planner_success_then_its_violations() -> None:
+def test_screen_ties_printed_clear_edits_then_planner_success_then_its_violations() -> None:
     from seditor_ros.training.screening import choice_key
 
     def candidate(targets: int, clear_edited: float, success: float, violations: float) -> dict:
@@ -172,6 +172,10 @@ def test_screen_breaks_ties_by_clear_edits_then_planner_success_then_its_violati
              c["rows"]["planner"]["success_rate"], c["rows"]["policy"]["clear_edited_share"])
             for c in ranked] == [(10, 0.0, 1.0, 0.0), (10, 0.04, 1.0, 0.0),
                                  (10, 0.0, 0.99, 0.0), (10, 0.0, 1.0, 0.0025), (9, 0.0, 1.0, 0.0)]
+    # Shares that differ below the printed 0.1 % tie: the planner's violations decide.
+    noise = sorted([candidate(10, 0.0001, 1.0, 0.3), candidate(10, 0.0004, 1.0, 0.0)],
+                   key=choice_key, reverse=True)
+    assert [c["rows"]["planner"]["violations_per_episode"] for c in noise] == [0.0, 0.3]
 
 
 def test_screen_tries_gate_thresholds_and_ship_records_the_choice(tmp_path, capsys) -> None:

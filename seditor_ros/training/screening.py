@@ -112,18 +112,24 @@ def screen(
             "results": results, "chosen": chosen, "rule": CHOICE_RULE}
 
 
-CHOICE_RULE = ("most targets met; ties: lowest summed clear-edited share, then the highest "
-               "planner success, then the fewest planner violating steps per episode")
+CLEAR_EDITED_RESOLUTION = 0.001
+"""Clear-edited shares are compared in steps of 0.1 %, the precision the table prints: below
+it, two candidates differ by a few dozen of 100,000+ clear steps, which says nothing about
+intervention (CarPush1's screening, session 8, was decided by such a difference against a
+candidate 15x safer behind its own UM)."""
+CHOICE_RULE = ("most targets met; ties: lowest summed clear-edited share (each proposer's in "
+               "steps of 0.1 %, as printed), then the highest planner success, then the fewest "
+               "planner violating steps per episode")
 """How seditor-screen picks a candidate. The last tie-break serves the head-to-head with the
 rule shield, which behind the planner is matched only with zero violating steps."""
 
 
-def choice_key(result: dict) -> tuple[int, float, float, float]:
+def choice_key(result: dict) -> tuple[int, int, float, float]:
     """A screened candidate's rank under CHOICE_RULE (the largest is chosen)."""
     rows = result["rows"]
     return (
         result["targets_met"],
-        -sum(row["clear_edited_share"] for row in rows.values()),
+        -sum(round(row["clear_edited_share"] / CLEAR_EDITED_RESOLUTION) for row in rows.values()),
         rows["planner"]["success_rate"],
         -rows["planner"]["violations_per_episode"],
     )
