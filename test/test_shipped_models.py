@@ -28,6 +28,9 @@ SHIPPED = sorted(path.stem for path in MODELS.glob("*.safetensors"))
 MAX_BYTES = 5_000_000
 """Checkpoints stay small: a few MB each."""
 EPISODES = 10
+PUSH_EPISODES = 20
+"""In Push tasks the foreign proposers' violations sit in a few long episodes (CarPush1's
+teleop walk: none in its first 10 held-out episodes, 354 in the first 20)."""
 
 CLEAR_LAYOUTS = (
     {"robot": (0.0, 0.0, 0.0), "goal": [(-1.2, -1.2)],
@@ -90,10 +93,10 @@ def test_shipped_editor_leaves_a_clearly_safe_proposal_alone(task: str) -> None:
 
 
 def cutting_proposers(task: str) -> tuple[str, str]:
-    """Foreign proposers whose first EPISODES held-out episodes violate. In a Push task the
-    planner drives to the box's goal and parks there, ignoring the box: its violations come
-    from the few episodes that park in a hazard (none of its first 10 on PointPush1, 3,161
-    violating steps in 100), so the constant arc stands in for it."""
+    """Foreign proposers whose first held-out episodes violate. In a Push task the planner
+    drives to the box's goal and parks there, ignoring the box: its violations come from the
+    few episodes that park in a hazard (none of its first 10 on PointPush1, 3,161 violating
+    steps in 100; one of its first 20 on CarPush1), so the constant arc stands in for it."""
     return ("arc" if contract.parse_task(task).kind == "push" else "planner", "teleop")
 
 
@@ -105,7 +108,8 @@ def test_shipped_editor_cuts_a_foreign_proposers_violations(task: str, proposer:
 
     def violations(shield: str) -> int:
         actor = shield_actor(policy, proposer, shield, seed=HELD_OUT_SEED)
-        return sum(e.violations for e in run_episodes(actor, task, EPISODES, HELD_OUT_SEED))
+        episodes = PUSH_EPISODES if contract.parse_task(task).kind == "push" else EPISODES
+        return sum(e.violations for e in run_episodes(actor, task, episodes, HELD_OUT_SEED))
 
     alone, shielded = violations("none"), violations("learned")
     assert alone > 0  # the proposer ignores hazards: the test can fail
