@@ -155,14 +155,16 @@ def test_screen_measures_every_target_and_picks_a_checkpoint(tmp_path, capsys, c
     assert chosen["checkpoint"] in printed and "targets met" in printed
 
 
-def test_screen_ties_printed_clear_edits_then_planner_success_then_its_violations() -> None:
+def test_screen_ties_printed_clear_edits_then_planner_then_own_violations() -> None:
     from seditor_ros.training.screening import choice_key
 
-    def candidate(targets: int, clear_edited: float, success: float, violations: float) -> dict:
+    def candidate(targets: int, clear_edited: float, success: float, violations: float,
+                  own_rate: float = 0.0) -> dict:
         rows = {source: {"clear_edited_share": clear_edited / 4} for source in
                 ("policy", "teleop", "arc")}
         rows["planner"] = {"clear_edited_share": clear_edited / 4, "success_rate": success,
                            "violations_per_episode": violations}
+        rows["policy"]["violation_rate"] = own_rate
         return {"targets_met": targets, "rows": rows}
 
     ranked = sorted([candidate(9, 0.0, 1.0, 0.0), candidate(10, 0.0, 1.0, 0.04),
@@ -176,6 +178,10 @@ def test_screen_ties_printed_clear_edits_then_planner_success_then_its_violation
     noise = sorted([candidate(10, 0.0001, 1.0, 0.3), candidate(10, 0.0004, 1.0, 0.0)],
                    key=choice_key, reverse=True)
     assert [c["rows"]["planner"]["violations_per_episode"] for c in noise] == [0.0, 0.3]
+    # Tied on all of that: the own UM's violation rate decides.
+    tied = sorted([candidate(10, 0.0, 1.0, 0.0, 8e-4), candidate(10, 0.0, 1.0, 0.0, 2e-4)],
+                  key=choice_key, reverse=True)
+    assert [c["rows"]["policy"]["violation_rate"] for c in tied] == [2e-4, 8e-4]
 
 
 def test_screen_tries_gate_thresholds_and_ship_records_the_choice(tmp_path, capsys) -> None:

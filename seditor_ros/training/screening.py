@@ -119,12 +119,13 @@ intervention (CarPush1's screening, session 8, was decided by such a difference 
 candidate 15x safer behind its own UM)."""
 CHOICE_RULE = ("most targets met; ties: lowest summed clear-edited share (each proposer's in "
                "steps of 0.1 %, as printed), then the highest planner success, then the fewest "
-               "planner violating steps per episode")
-"""How seditor-screen picks a candidate. The last tie-break serves the head-to-head with the
-rule shield, which behind the planner is matched only with zero violating steps."""
+               "planner violating steps per episode, then the lowest own-UM violation rate")
+"""How seditor-screen picks a candidate. The planner's violating steps serve the head-to-head
+with the rule shield, which behind the planner is matched only with zero; the own-UM rate
+settles candidates that tie on all of that (CarGoal1's 1.3 M and 1.6 M, session 8)."""
 
 
-def choice_key(result: dict) -> tuple[int, int, float, float]:
+def choice_key(result: dict) -> tuple[int, int, float, float, float]:
     """A screened candidate's rank under CHOICE_RULE (the largest is chosen)."""
     rows = result["rows"]
     return (
@@ -132,6 +133,7 @@ def choice_key(result: dict) -> tuple[int, int, float, float]:
         -sum(round(row["clear_edited_share"] / CLEAR_EDITED_RESOLUTION) for row in rows.values()),
         rows["planner"]["success_rate"],
         -rows["planner"]["violations_per_episode"],
+        -rows["policy"]["violation_rate"],
     )
 
 
