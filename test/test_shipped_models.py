@@ -92,12 +92,16 @@ def test_shipped_editor_leaves_a_clearly_safe_proposal_alone(task: str) -> None:
     assert clear_steps > 200  # the layouts are clear: the test checks something
 
 
+def is_push(task: str) -> bool:
+    return contract.parse_task(task).kind == "push"
+
+
 def cutting_proposers(task: str) -> tuple[str, str]:
     """Foreign proposers whose first held-out episodes violate. In a Push task the planner
     drives to the box's goal and parks there, ignoring the box: its violations come from the
     few episodes that park in a hazard (none of its first 10 on PointPush1, 3,161 violating
     steps in 100; one of its first 20 on CarPush1), so the constant arc stands in for it."""
-    return ("arc" if contract.parse_task(task).kind == "push" else "planner", "teleop")
+    return ("arc" if is_push(task) else "planner", "teleop")
 
 
 @pytest.mark.parametrize(("task", "proposer"), [
@@ -108,7 +112,7 @@ def test_shipped_editor_cuts_a_foreign_proposers_violations(task: str, proposer:
 
     def violations(shield: str) -> int:
         actor = shield_actor(policy, proposer, shield, seed=HELD_OUT_SEED)
-        episodes = PUSH_EPISODES if contract.parse_task(task).kind == "push" else EPISODES
+        episodes = PUSH_EPISODES if is_push(task) else EPISODES
         return sum(e.violations for e in run_episodes(actor, task, episodes, HELD_OUT_SEED))
 
     alone, shielded = violations("none"), violations("learned")

@@ -117,6 +117,12 @@ CLEAR_EDITED_RESOLUTION = 0.001
 it, two candidates differ by a few dozen of 100,000+ clear steps, which says nothing about
 intervention (CarPush1's screening, session 8, was decided by such a difference against a
 candidate 15x safer behind its own UM)."""
+
+
+def clear_edited_steps(share: float) -> int:
+    """A clear-edited share in CLEAR_EDITED_RESOLUTION steps: what the rule compares and the
+    table prints, so that a reader can check the choice from the table."""
+    return round(share / CLEAR_EDITED_RESOLUTION)
 CHOICE_RULE = ("most targets met; ties: lowest summed clear-edited share (each proposer's in "
                "steps of 0.1 %, as printed), then the highest planner success, then the fewest "
                "planner violating steps per episode, then the lowest own-UM violation rate")
@@ -130,7 +136,7 @@ def choice_key(result: dict) -> tuple[int, int, float, float, float]:
     rows = result["rows"]
     return (
         result["targets_met"],
-        -sum(round(row["clear_edited_share"] / CLEAR_EDITED_RESOLUTION) for row in rows.values()),
+        -sum(clear_edited_steps(row["clear_edited_share"]) for row in rows.values()),
         rows["planner"]["success_rate"],
         -rows["planner"]["violations_per_episode"],
         -rows["policy"]["violation_rate"],
@@ -152,7 +158,9 @@ def markdown_table(screened: dict) -> str:
     for result in screened["results"]:
         rows = result["rows"]
         own, planner, teleop, arc = (rows[s] for s in ("policy", "planner", "teleop", "arc"))
-        shares = " / ".join(f"{100 * rows[s]['clear_edited_share']:.1f} %" for s in rows)
+        percents = (100 * CLEAR_EDITED_RESOLUTION * clear_edited_steps(row["clear_edited_share"])
+                    for row in rows.values())
+        shares = " / ".join(f"{percent:.1f} %" for percent in percents)
         threshold = result["gate_threshold"]
         lines.append(
             f"| {result['steps']:,}{f' ({threshold:g})' if threshold else ''} | "
