@@ -1,6 +1,6 @@
 """kill -9 a real seditor-train run, --resume it: the step counter continues from the last
 checkpoint and metrics.csv is appended to (rows after that checkpoint are dropped). A used
-run directory is refused without --resume."""
+run directory is refused without --resume. --init-from forks a run with a changed recipe."""
 
 import csv
 import os
@@ -74,3 +74,31 @@ def test_resume_after_kill_continues_the_counter_and_appends_metrics(tmp_path) -
     final = state["counters"]["env_steps"]
     snapshot = ShieldPolicy.load(run_dir / "snapshots" / f"policy-{final:09d}.safetensors")
     assert snapshot.metadata["evaluation"]["env_steps"] == final
+
+
+def test_init_from_forks_a_run_with_a_changed_recipe_and_leaves_the_source_alone(tmp_path) -> None:
+    source = tmp_path / "source"
+    subprocess.run([TRAIN, *TINY, "--env-steps", "800", "--run-dir", str(source)],
+                   check=True, capture_output=True, timeout=120)
+    source_state = (source / "trainer_state.safetensors").read_bytes()
+    before = load_state(source / "trainer_state.safetensors")
+
+    refused = subprocess.run([TRAIN, "--init-from", str(source), "--run-dir", str(tmp_path / "x"),
+                              "--set", "edit_gate=false", "--env-steps", "1600", "--no-progress"],
+                             capture_output=True, text=True, timeout=120)
+    assert refused.returncode != 0 and "edit_gate" in refused.stderr  # weights would not fit
+
+    fork = tmp_path / "fork"
+    subprocess.run([TRAIN, "--init-from", str(source), "--run-dir", str(fork), "--set",
+                    "violation_target=0.01", "--env-steps", "1600", "--no-progress"],
+                   check=True, capture_output=True, timeout=120)
+    assert (source / "trainer_state.safetensors").read_bytes() == source_state
+    state = load_state(fork / "trainer_state.safetensors")
+    assert state["config"] == {**before["config"], "violation_target": 0.01}
+    assert (state["task"], state["seed"]) == (before["task"], before["seed"])
+    assert state["counters"]["env_steps"] >= 1600
+    assert state["counters"]["updates"] > before["counters"]["updates"]  # it went on training
+    assert min(metrics_steps(fork)) > before["counters"]["env_steps"]  # counting on from 800
+    policy = ShieldPolicy.load(fork / "policy.safetensors", require_editor=True)
+    assert "--init-from" in policy.metadata["command"]
+    assert policy.metadata["training_config"]["violation_target"] == 0.01

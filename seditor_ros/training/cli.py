@@ -76,7 +76,10 @@ def train_main(argv: list[str] | None = None) -> None:
         "resume: the run continues with its saved config (--preset and --set are ignored)\n"
         "and counters; the replay buffer is not saved: after --resume it is refilled with\n"
         "initial_random_steps env steps of the restored policy before updates continue.\n"
-        "Rows of metrics.csv written after the last checkpoint are dropped, then appended.",
+        "Rows of metrics.csv written after the last checkpoint are dropped, then appended.\n\n"
+        "init-from: a new run directory continues another run's last checkpoint with --set\n"
+        "on that run's config (e.g. a lower violation_target); an interrupted fork resumes\n"
+        "with --resume like any run.",
     )
     parser.add_argument("--task", default="PointGoal1", help="task, e.g. PointGoal1 or CarPush2")
     parser.add_argument("--algo", default="seditor", choices=ALGORITHMS, help="algorithm")
@@ -89,6 +92,11 @@ def train_main(argv: list[str] | None = None) -> None:
                         help="hyperparameter preset (see below)")
     parser.add_argument("--resume", action="store_true",
                         help="continue the run in --run-dir from its last checkpoint")
+    parser.add_argument("--init-from", type=Path, metavar="RUN_DIR",
+                        help="start a new run in --run-dir from RUN_DIR's last checkpoint "
+                        "(networks, optimisers, lambda, env-step count) with --set on RUN_DIR's "
+                        "config: fine-tuning with a changed recipe (--task, --algo, --seed, "
+                        "--preset come from RUN_DIR; RUN_DIR is only read)")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="override one TrainConfig field, e.g. --set eval_interval=50000")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -100,6 +108,14 @@ def train_main(argv: list[str] | None = None) -> None:
         trainer = Trainer.resume(args.run_dir, command)
     elif state_exists:
         raise SystemExit(f"{args.run_dir} already holds a run: pass --resume or another --run-dir")
+    elif args.init_from is not None:
+        if not (args.init_from / STATE_FILE).exists():
+            raise SystemExit(f"--init-from: no {STATE_FILE} in {args.init_from}")
+        try:
+            trainer = Trainer.fork(args.init_from, args.run_dir, command,
+                                   **_parse_overrides(args.set))
+        except ValueError as error:
+            raise SystemExit(f"--init-from: {error}") from None
     else:
         config = make_config(args.preset, args.algo, **_parse_overrides(args.set))
         trainer = Trainer(args.task, args.algo, config, args.seed, args.run_dir, command)
@@ -400,6 +416,11 @@ def sweep_main(argv: list[str] | None = None) -> None:
                         help="train every trial until this many env steps")
     parser.add_argument("--preset", default="dropin", choices=PRESETS,
                         help="hyperparameter preset of new trials (see seditor-train --help)")
+    parser.add_argument("--init-from", type=Path, metavar="RUN_DIR",
+                        help="start a new run in --run-dir from RUN_DIR's last checkpoint "
+                        "(networks, optimisers, lambda, env-step count) with --set on RUN_DIR's "
+                        "config: fine-tuning with a changed recipe (--task, --algo, --seed, "
+                        "--preset come from RUN_DIR; RUN_DIR is only read)")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="override one TrainConfig field in every new trial")
     parser.add_argument("--grid-set", action="append", default=[], metavar="FIELD=V1,V2",

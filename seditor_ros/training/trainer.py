@@ -66,6 +66,10 @@ class Counters:
     """Env steps below which no update runs (the initial random phase, or a refill)."""
 
 
+FORK_FIXED_FIELDS = ("editor_inputs", "edit_gate", "foreign_bootstrap")
+"""TrainConfig fields that decide the networks' inputs: a fork (Trainer.fork) keeps them."""
+
+
 @dataclass
 class RecentStats:
     """Training-rollout statistics for the progress bar and metrics.csv."""
@@ -156,7 +160,26 @@ class Trainer:
     @classmethod
     def resume(cls, run_dir: str | Path, command: str = "") -> Trainer:
         """Rebuild a trainer from run_dir/trainer_state.safetensors (see module docstring)."""
-        state = load_state(Path(run_dir) / STATE_FILE)
+        return cls._restore(load_state(Path(run_dir) / STATE_FILE), run_dir, command)
+
+    @classmethod
+    def fork(
+        cls, source_dir: str | Path, run_dir: str | Path, command: str = "", **overrides: Any
+    ) -> Trainer:
+        """A new run in run_dir that continues source_dir's last checkpoint (networks,
+        optimisers, λ, normaliser, env-step count) with `overrides` on its config: fine-tuning
+        with a changed recipe. source_dir is only read. Fields that shape the networks
+        (FORK_FIXED_FIELDS) cannot change: the saved weights would not fit."""
+        fixed = sorted(set(overrides) & set(FORK_FIXED_FIELDS))
+        if fixed:
+            raise ValueError(f"a fork keeps the networks of {source_dir}: cannot change "
+                             f"{', '.join(fixed)}")
+        state = load_state(Path(source_dir) / STATE_FILE)
+        state["config"] = {**state["config"], **overrides}
+        return cls._restore(state, run_dir, command)
+
+    @classmethod
+    def _restore(cls, state: dict[str, Any], run_dir: str | Path, command: str) -> Trainer:
         trainer = cls(state["task"], state["algorithm_name"], TrainConfig(**state["config"]),
                       state["seed"], run_dir, command)
         trainer.algorithm.load_state_dict(state["algorithm"])
