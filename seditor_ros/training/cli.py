@@ -416,11 +416,6 @@ def sweep_main(argv: list[str] | None = None) -> None:
                         help="train every trial until this many env steps")
     parser.add_argument("--preset", default="dropin", choices=PRESETS,
                         help="hyperparameter preset of new trials (see seditor-train --help)")
-    parser.add_argument("--init-from", type=Path, metavar="RUN_DIR",
-                        help="start a new run in --run-dir from RUN_DIR's last checkpoint "
-                        "(networks, optimisers, lambda, env-step count) with --set on RUN_DIR's "
-                        "config: fine-tuning with a changed recipe (--task, --algo, --seed, "
-                        "--preset come from RUN_DIR; RUN_DIR is only read)")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="override one TrainConfig field in every new trial")
     parser.add_argument("--grid-set", action="append", default=[], metavar="FIELD=V1,V2",
