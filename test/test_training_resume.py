@@ -102,3 +102,7 @@ def test_init_from_forks_a_run_with_a_changed_recipe_and_leaves_the_source_alone
     policy = ShieldPolicy.load(fork / "policy.safetensors", require_editor=True)
     assert "--init-from" in policy.metadata["command"]
     assert policy.metadata["training_config"]["violation_target"] == 0.01
+    assert policy.metadata["forked_from"] == {  # the lineage, since the config alone misleads
+        "run_dir": str(source), "env_steps": before["counters"]["env_steps"],
+        "changed": {"violation_target": 0.01}, "source_forked_from": None}
+    assert "forked_from" not in ShieldPolicy.load(source / "policy.safetensors").metadata

@@ -114,6 +114,9 @@ class Trainer:
         self.running_returns = np.zeros(config.num_envs)
         """Undiscounted return of each env's current training episode."""
         self.last_evaluation: dict[str, Any] = {}
+        self.forked_from: dict[str, Any] | None = None
+        """Where a fork (Trainer.fork) began: the source run, its env steps and the changed
+        fields (training_config alone would claim the new values for the whole run)."""
         self.observations: np.ndarray | None = None
         """Stacked observations the training envs act on next."""
         self.episode_start = np.ones(config.num_envs, dtype=bool)
@@ -132,7 +135,7 @@ class Trainer:
             "task": self.task, "algorithm_name": self.algorithm_name, "seed": self.seed,
             "config": self.config.to_dict(), "algorithm": self.algorithm.state_dict(),
             "normalizer": self.normalizer.state_dict(), "counters": vars(self.counters),
-            "last_evaluation": self.last_evaluation,
+            "last_evaluation": self.last_evaluation, "forked_from": self.forked_from,
             "recent": {"successes": list(self.stats.successes),
                        "returns": list(self.stats.returns)},
             "rng": {"torch": torch.get_rng_state(), "numpy": self.rng.bit_generator.state},
@@ -148,6 +151,7 @@ class Trainer:
                 evaluation=self.last_evaluation, command=self.command,
                 editor_inputs=self.config.editor_inputs, edit_gate=self.config.edit_gate,
                 training_config=self.config.to_dict(),
+                **({"forked_from": self.forked_from} if self.forked_from else {}),
             ),
         )
 
@@ -176,6 +180,10 @@ class Trainer:
                              f"{', '.join(fixed)}")
         state = load_state(Path(source_dir) / STATE_FILE)
         state["config"] = {**state["config"], **overrides}
+        state["forked_from"] = {
+            "run_dir": str(source_dir), "env_steps": state["counters"]["env_steps"],
+            "changed": overrides, "source_forked_from": state.get("forked_from"),
+        }
         return cls._restore(state, run_dir, command)
 
     @classmethod
@@ -190,6 +198,7 @@ class Trainer:
             trainer.counters.env_steps + trainer.config.initial_random_steps
         )
         trainer.last_evaluation = state["last_evaluation"]
+        trainer.forked_from = state.get("forked_from")  # absent in states written before forks
         trainer.stats.successes.extend(state["recent"]["successes"])
         trainer.stats.returns.extend(state["recent"]["returns"])
         torch.set_rng_state(state["rng"]["torch"])
