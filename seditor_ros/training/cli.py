@@ -109,8 +109,6 @@ def train_main(argv: list[str] | None = None) -> None:
     elif state_exists:
         raise SystemExit(f"{args.run_dir} already holds a run: pass --resume or another --run-dir")
     elif args.init_from is not None:
-        if not (args.init_from / STATE_FILE).exists():
-            raise SystemExit(f"--init-from: no {STATE_FILE} in {args.init_from}")
         try:
             trainer = Trainer.fork(args.init_from, args.run_dir, command,
                                    **_parse_overrides(args.set))

@@ -123,6 +123,8 @@ def clear_edited_steps(share: float) -> int:
     """A clear-edited share in CLEAR_EDITED_RESOLUTION steps: what the rule compares and the
     table prints, so that a reader can check the choice from the table."""
     return round(share / CLEAR_EDITED_RESOLUTION)
+
+
 CHOICE_RULE = ("most targets met; ties: lowest summed clear-edited share (each proposer's in "
                "steps of 0.1 %, as printed), then the highest planner success, then the fewest "
                "planner violating steps per episode, then the lowest own-UM violation rate")

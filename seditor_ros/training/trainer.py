@@ -178,7 +178,10 @@ class Trainer:
         if fixed:
             raise ValueError(f"a fork keeps the networks of {source_dir}: cannot change "
                              f"{', '.join(fixed)}")
-        state = load_state(Path(source_dir) / STATE_FILE)
+        source_state = Path(source_dir) / STATE_FILE
+        if not source_state.exists():
+            raise ValueError(f"no {STATE_FILE} in {source_dir}")
+        state = load_state(source_state)
         state["config"] = {**state["config"], **overrides}
         state["forked_from"] = {
             "run_dir": str(source_dir), "env_steps": state["counters"]["env_steps"],
