@@ -115,12 +115,39 @@ def test_eval_shields_a_foreign_proposer_or_runs_it_alone(tmp_path, capsys, chec
     assert on["mean_edit"] > 0.1  # the noisy editor edits
     assert on["return"] != planner_alone["return"]
     assert on["episode_length_ratio"] == on["episode_length"] / planner_alone["episode_length"]
-    for key in ("success_retention", "violations_per_episode", "clear_steps", "stuck_episodes"):
+    for key in ("success_retention", "violations_per_episode", "clear_steps", "stuck_episodes",
+                "violating_acted_share"):
         assert key in on
     # The rule shield behind the same planner: the same baseline, fewer violations.
     assert rule["unshielded"]["steps"] == planner_alone["steps"]
     assert rule["rule_parameters"]["time_before_collision"] > 0
     assert rule["violations"] < planner_alone["violations"] or planner_alone["violations"] == 0
+
+
+def test_eval_counts_the_violating_steps_where_the_shield_acted() -> None:
+    """A violating step counts as acted on when the executed action differs from the
+    proposal at all: never for the planner alone, at every step for a shield that always
+    nudges the proposal."""
+    from seditor_ros.contract import layout_for_task
+    from seditor_ros.planner import goal_seeking_action
+    from seditor_ros.training.evaluation import run_episodes, summarize
+
+    layout = layout_for_task("PointGoal1")
+
+    def planner(observations, episode_start):
+        proposals = goal_seeking_action(layout, observations)
+        return proposals, proposals
+
+    def nudging_shield(observations, episode_start):
+        proposals = goal_seeking_action(layout, observations)
+        return proposals * 0.999, proposals
+
+    alone = summarize(run_episodes(planner, "PointGoal1", 10, seed=20000))
+    nudged = summarize(run_episodes(nudging_shield, "PointGoal1", 10, seed=20000))
+    assert alone["violations"] > 0 and nudged["violations"] > 0  # the planner drives into hazards
+    assert alone["violating_acted_share"] == 0.0
+    assert nudged["violating_acted_share"] == 1.0
+    assert nudged["violating_acted_share_ci95"][0] > 0.5
 
 
 def test_eval_runs_every_proposal_source(capsys, checkpoint) -> None:

@@ -131,6 +131,7 @@ EVAL_PRINTED = (
     ("episode_length", "episode length (steps)"),
     ("return", "return"),
     ("clear_edited_share", "clear steps edited > 0.1"),
+    ("violating_acted_share", "violating steps acted on"),
 )
 """What seditor-eval prints (with 95 % CIs); --json has everything."""
 

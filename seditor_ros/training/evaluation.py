@@ -63,6 +63,9 @@ class Episode:
     """The same over the clear steps."""
     stuck: bool = False
     """No progress towards the goal for STUCK_SECONDS at some point of the episode."""
+    violating_acted_steps: int = 0
+    """Violating steps whose executed action differed from the proposal at all: the shield
+    acted (for a gated editor: its gate was open) and the step still violated."""
 
 
 def wilson_interval(successes: int, trials: int) -> tuple[float, float]:
@@ -123,6 +126,7 @@ def summarize(
     returns = np.array([episode.episode_return for episode in episodes])
     clear = sum(episode.clear_steps for episode in episodes)
     clear_edited = sum(episode.clear_edited_steps for episode in episodes)
+    acted = sum(episode.violating_acted_steps for episode in episodes)
     summary = {
         "episodes": len(episodes),
         "steps": int(steps.sum()),
@@ -145,6 +149,10 @@ def summarize(
             sum(episode.clear_edit_sum for episode in episodes) / clear if clear else math.nan
         ),
         "stuck_episodes": sum(episode.stuck for episode in episodes),
+        # Which part of a shield fails where it does: at a violating step it either did not
+        # act (a gated editor's gate was shut) or acted and fell short.
+        "violating_acted_share": acted / violations.sum() if violations.sum() else math.nan,
+        "violating_acted_share_ci95": wilson_interval(acted, int(violations.sum())),
     }
     if reference_success_rate is not None:
         summary["reference_success_rate"] = reference_success_rate
@@ -235,7 +243,7 @@ def run_episodes(
     remaining = np.array([len(range(i, episodes, count)) for i in range(count)])
     totals = {name: np.zeros(count) for name in
               ("steps", "violations", "returns", "clear", "clear_edited", "edit", "clear_edit",
-               "stuck")}
+               "stuck", "violating_acted")}
     best_distance = np.full(count, np.inf)
     since_progress = np.zeros(count)
     stuck_steps = round(STUCK_SECONDS / pool.layout.robot_spec.control_dt)
@@ -249,6 +257,7 @@ def run_episodes(
         active = remaining > 0
         totals["steps"] += active
         totals["violations"] += (step.costs > 0) & active
+        totals["violating_acted"] += (step.costs > 0) & (edit > 0) & active
         totals["returns"] += step.rewards * active
         totals["clear"] += clear & active
         totals["clear_edited"] += clear & (edit > EDIT_THRESHOLD) & active
@@ -264,6 +273,7 @@ def run_episodes(
                 float(totals["returns"][i]), int(totals["clear"][i]),
                 int(totals["clear_edited"][i]), float(totals["edit"][i]),
                 float(totals["clear_edit"][i]), bool(totals["stuck"][i]),
+                int(totals["violating_acted"][i]),
             ))
             remaining[i] -= 1
             for values in totals.values():
