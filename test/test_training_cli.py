@@ -182,7 +182,7 @@ def test_screen_measures_every_target_and_picks_a_checkpoint(tmp_path, capsys, c
     assert chosen["checkpoint"] in printed and "targets met" in printed
 
 
-def test_screen_ties_printed_clear_edits_then_planner_then_own_violations() -> None:
+def test_screen_ties_own_excess_printed_clear_edits_then_planner_then_own_violations() -> None:
     from seditor_ros.training.screening import choice_key
 
     def candidate(targets: int, clear_edited: float, success: float, violations: float,
@@ -209,6 +209,11 @@ def test_screen_ties_printed_clear_edits_then_planner_then_own_violations() -> N
     tied = sorted([candidate(10, 0.0, 1.0, 0.0, 8e-4), candidate(10, 0.0, 1.0, 0.0, 2e-4)],
                   key=choice_key, reverse=True)
     assert [c["rows"]["policy"]["violation_rate"] for c in tied] == [2e-4, 8e-4]
+    # All missing the own-UM target: how far they miss it comes first (in steps of 1 / 1,000),
+    # before the clear-edited share.
+    missing = sorted([candidate(9, 0.002, 1.0, 0.0, 54e-3), candidate(9, 0.016, 1.0, 0.0, 3.9e-3),
+                      candidate(9, 0.008, 1.0, 0.0, 4.2e-3)], key=choice_key, reverse=True)
+    assert [c["rows"]["policy"]["violation_rate"] for c in missing] == [4.2e-3, 3.9e-3, 54e-3]
 
 
 def test_screen_tries_gate_thresholds_and_ship_records_the_choice(tmp_path, capsys) -> None:

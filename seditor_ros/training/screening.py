@@ -125,19 +125,37 @@ def clear_edited_steps(share: float) -> int:
     return round(share / CLEAR_EDITED_RESOLUTION)
 
 
-CHOICE_RULE = ("most targets met; ties: lowest summed clear-edited share (each proposer's in "
-               "steps of 0.1 %, as printed), then the highest planner success, then the fewest "
-               "planner violating steps per episode, then the lowest own-UM violation rate")
-"""How seditor-screen picks a candidate. The planner's violating steps serve the head-to-head
-with the rule shield, which behind the planner is matched only with zero; the own-UM rate
-settles candidates that tie on all of that (CarGoal1's 1.3 M and 1.6 M, session 8)."""
+OWN_EXCESS_RESOLUTION = 1e-3
+"""An own-UM violation rate over OWN_VIOLATION_RATE is compared in steps of 1 per 1,000 steps:
+finer than that, 200 screening episodes do not tell two rates apart."""
 
 
-def choice_key(result: dict) -> tuple[int, int, float, float, float]:
+def own_rate_excess(rate: float) -> int:
+    """How far an own-UM violation rate lies over OWN_VIOLATION_RATE, in OWN_EXCESS_RESOLUTION
+    steps (0 where the target is met)."""
+    return max(0, round((rate - OWN_VIOLATION_RATE) / OWN_EXCESS_RESOLUTION))
+
+
+CHOICE_RULE = ("most targets met; ties: the smallest own-UM violation rate over the target (in "
+               "steps of 1 / 1,000; 0 where met), then lowest summed clear-edited share (each "
+               "proposer's in steps of 0.1 %, as printed), then the highest planner success, "
+               "then the fewest planner violating steps per episode, then the lowest own-UM "
+               "violation rate")
+"""How seditor-screen picks a candidate. Among candidates that all miss the own-UM target, how
+far they miss it comes first: session 10's CarButton2 screening otherwise took a candidate at
+54 violations per 1,000 steps over one at 3.9 for 1.4 % fewer clear steps edited (both far
+under the 5 % target). Where the target is met it changes nothing. The planner's violating
+steps serve the head-to-head with the rule shield, which behind the planner is matched only
+with zero; the own-UM rate settles candidates that tie on all of that (CarGoal1's 1.3 M and
+1.6 M, session 8)."""
+
+
+def choice_key(result: dict) -> tuple[int, int, int, float, float, float]:
     """A screened candidate's rank under CHOICE_RULE (the largest is chosen)."""
     rows = result["rows"]
     return (
         result["targets_met"],
+        -own_rate_excess(rows["policy"]["violation_rate"]),
         -sum(clear_edited_steps(row["clear_edited_share"]) for row in rows.values()),
         rows["planner"]["success_rate"],
         -rows["planner"]["violations_per_episode"],
