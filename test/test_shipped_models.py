@@ -46,12 +46,10 @@ CLEAR_PROPOSALS = ((0.3, 0.0), (0.2, 0.3), (0.0, -0.5), (0.4, -0.2))
 
 CUT_FACTOR = 5
 """Behind a foreign proposer a shipped editor leaves at most a fifth of its violating steps."""
-WEAK_CUTS = {("PointGoal2", "planner"): 1.5, ("PointButton2", "planner"): 3}
+WEAK_CUTS = {("PointGoal2", "planner"): 1.5}
 """Editors shipped below the bar (issue 12: the best snapshot, its numbers in its card) whose
 card states a smaller cut on the first held-out episodes: behind the planner PointGoal2's
-editor cuts violating steps 3.5x on 100 held-out episodes (52 -> 26 on the first 10);
-PointButton2's 12.9x on 100 but 3.8x on the first 10 (199 -> 52, 25 and 27 of them in two
-episodes: gremlins move)."""
+editor cuts violating steps 3.5x on 100 held-out episodes (52 -> 26 on the first 10)."""
 
 
 def clear_layout(env: SafetyGymEnv, layout: dict) -> dict:
