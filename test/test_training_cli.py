@@ -140,7 +140,7 @@ def test_eval_counts_the_violating_steps_where_the_shield_acted() -> None:
 
     def nudging_shield(observations, episode_start):
         proposals = goal_seeking_action(layout, observations)
-        return proposals * 0.999, proposals
+        return np.where(proposals > 0, proposals - 0.01, proposals + 0.01), proposals
 
     alone = summarize(run_episodes(planner, "PointGoal1", 10, seed=20000))
     nudged = summarize(run_episodes(nudging_shield, "PointGoal1", 10, seed=20000))

@@ -134,6 +134,8 @@ EVAL_PRINTED = (
     ("violating_acted_share", "violating steps acted on"),
 )
 """What seditor-eval prints (with 95 % CIs); --json has everything."""
+SHIELD_ONLY = {"violating_acted_share"}
+"""Printed without the unshielded figure: a proposer alone never acts on its proposals."""
 
 
 def eval_main(argv: list[str] | None = None) -> None:
@@ -229,7 +231,7 @@ def eval_main(argv: list[str] | None = None) -> None:
     for key, label in EVAL_PRINTED:
         low, high = summary[f"{key}_ci95"]
         line = f"  {label:27s} {summary[key]:.4g}  (95% CI {low:.4g} .. {high:.4g})"
-        if baseline is not None:
+        if baseline is not None and key not in SHIELD_ONLY:
             line += f"   unshielded {baseline[key]:.4g}"
         print(line)
     print(f"  {'violating steps':27s} {summary['violations']} of {summary['steps']}")

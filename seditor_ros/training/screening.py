@@ -132,7 +132,7 @@ finer than that, 200 screening episodes do not tell two rates apart."""
 
 def own_rate_excess(rate: float) -> int:
     """How far an own-UM violation rate lies over OWN_VIOLATION_RATE, in OWN_EXCESS_RESOLUTION
-    steps (0 where the target is met)."""
+    steps (0 where the target is met, and within half a step over it)."""
     return max(0, round((rate - OWN_VIOLATION_RATE) / OWN_EXCESS_RESOLUTION))
 
 
