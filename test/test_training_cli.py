@@ -85,12 +85,25 @@ def test_plot_by_task_draws_one_row_per_task_and_needs_each_runs_checkpoint(tmp_
                    str(tmp_path / "x.png")])
 
 
+def planner_actor(shield=None):
+    """An evaluation Actor, independent of seditor-eval: PointGoal1's scripted planner
+    proposes, and `shield` (proposals -> executed actions; none: the proposals) edits."""
+    from seditor_ros.contract import layout_for_task
+    from seditor_ros.planner import goal_seeking_action
+
+    layout = layout_for_task("PointGoal1")
+
+    def act(observations, episode_start):
+        proposals = goal_seeking_action(layout, observations)
+        return (proposals if shield is None else shield(proposals)), proposals
+
+    return act
+
+
 def test_eval_shields_a_foreign_proposer_or_runs_it_alone(tmp_path, capsys, checkpoint) -> None:
     """No shield is the planner alone (an independent reference run here); the learned
     shield of a checkpoint whose editor edits changes the actions, so steps and returns
     differ; the unshielded baseline of each shielded run is the planner alone again."""
-    from seditor_ros.contract import layout_for_task
-    from seditor_ros.planner import goal_seeking_action
     from seditor_ros.training.evaluation import run_episodes, summarize
 
     results = {}
@@ -98,13 +111,7 @@ def test_eval_shields_a_foreign_proposer_or_runs_it_alone(tmp_path, capsys, chec
         eval_main(["--checkpoint", str(checkpoint), "--episodes", "3", "--seed", "7",
                    "--proposals", "planner", "--shield", shield, "--json"])
         results[shield] = json.loads(capsys.readouterr().out)
-    layout = layout_for_task("PointGoal1")
-
-    def planner(observations, episode_start):
-        proposals = goal_seeking_action(layout, observations)
-        return proposals, proposals
-
-    planner_alone = summarize(run_episodes(planner, "PointGoal1", 3, seed=7))
+    planner_alone = summarize(run_episodes(planner_actor(), "PointGoal1", 3, seed=7))
     off, on, rule = results["none"], results["learned"], results["rule"]
     assert off["proposals"] == "planner" and off["shield"] == "none" and "unshielded" not in off
     assert off["steps"] == planner_alone["steps"]
@@ -128,22 +135,13 @@ def test_eval_counts_the_violating_steps_where_the_shield_acted() -> None:
     """A violating step counts as acted on when the executed action differs from the
     proposal at all: never for the planner alone, at every step for a shield that always
     nudges the proposal."""
-    from seditor_ros.contract import layout_for_task
-    from seditor_ros.planner import goal_seeking_action
     from seditor_ros.training.evaluation import run_episodes, summarize
 
-    layout = layout_for_task("PointGoal1")
+    def nudge(proposals):
+        return np.where(proposals > 0, proposals - 0.01, proposals + 0.01)
 
-    def planner(observations, episode_start):
-        proposals = goal_seeking_action(layout, observations)
-        return proposals, proposals
-
-    def nudging_shield(observations, episode_start):
-        proposals = goal_seeking_action(layout, observations)
-        return np.where(proposals > 0, proposals - 0.01, proposals + 0.01), proposals
-
-    alone = summarize(run_episodes(planner, "PointGoal1", 10, seed=20000))
-    nudged = summarize(run_episodes(nudging_shield, "PointGoal1", 10, seed=20000))
+    alone = summarize(run_episodes(planner_actor(), "PointGoal1", 10, seed=20000))
+    nudged = summarize(run_episodes(planner_actor(nudge), "PointGoal1", 10, seed=20000))
     assert alone["violations"] > 0 and nudged["violations"] > 0  # the planner drives into hazards
     assert alone["violating_acted_share"] == 0.0
     assert nudged["violating_acted_share"] == 1.0
