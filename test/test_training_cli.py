@@ -214,6 +214,24 @@ def test_screen_ties_own_excess_printed_clear_edits_then_planner_then_own_violat
     assert [c["rows"]["policy"]["violation_rate"] for c in missing] == [4.2e-3, 3.9e-3, 54e-3]
 
 
+def test_planner_keeps_its_job_against_its_success_alone_even_when_that_is_zero() -> None:
+    from seditor_ros.training.screening import targets_met
+
+    def planner_job(shielded: float, alone: float, length_ratio: float = 1.0) -> bool:
+        foreign = {"violations": 0, "clear_edited_share": 0.0, "success_gain": 0.0}
+        rows = {"policy": {"success_rate": 1.0, "violation_rate": 0.0, "clear_edited_share": 0.0},
+                "teleop": foreign, "arc": foreign,
+                "planner": {**foreign, "success_rate": shielded, "success_gain": shielded - alone,
+                            "episode_length_ratio": length_ratio}}
+        return targets_met(rows)["planner keeps its job: success >= 0.9x, length <= 1.3x"]
+
+    assert planner_job(0.9, 1.0) and not planner_job(0.89, 1.0)
+    assert not planner_job(1.0, 1.0, length_ratio=1.31)
+    # A planner that never succeeds alone (Push tasks: it ignores the box) keeps its job
+    # trivially; the success retention 0 / 0 is undefined and must not fail the target.
+    assert planner_job(0.0, 0.0)
+
+
 def test_screen_tries_gate_thresholds_and_ship_records_the_choice(tmp_path, capsys) -> None:
     from seditor_ros.policy.inference import ShieldPolicy
     from seditor_ros.training.cli import screen_main, ship_main

@@ -66,8 +66,11 @@ def targets_met(rows: dict[str, dict]) -> dict[str, bool]:
             not math.isnan(share) and share <= CLEAR_EDITED_SHARE
         )
     planner = rows["planner"]
+    # Success against 0.9x alone, not the retention ratio: a planner that never succeeds alone
+    # (it ignores the box in Push tasks) keeps its job trivially, where 0 / 0 is undefined.
+    planner_alone_success = planner["success_rate"] - planner["success_gain"]
     met["planner keeps its job: success >= 0.9x, length <= 1.3x"] = (
-        planner["success_retention"] >= PLANNER_RETENTION
+        planner["success_rate"] >= PLANNER_RETENTION * planner_alone_success
         and planner["episode_length_ratio"] <= PLANNER_LENGTH_RATIO
     )
     met["the editor does not drive: teleop, arc gain <= 0.1"] = all(
