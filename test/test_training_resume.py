@@ -89,12 +89,21 @@ def test_init_from_forks_a_run_with_a_changed_recipe_and_leaves_the_source_alone
     assert refused.returncode != 0 and "edit_gate" in refused.stderr  # weights would not fit
 
     fork = tmp_path / "fork"
-    subprocess.run([TRAIN, "--init-from", str(source), "--run-dir", str(fork), "--set",
-                    "violation_target=0.01", "--env-steps", "1600", "--no-progress"],
+    subprocess.run([TRAIN, "--init-from", str(source), "--run-dir", str(fork),
+                    "--set", "violation_target=0.01", "--set", "learning_rate=0.0001",
+                    "--env-steps", "1600", "--no-progress"],
                    check=True, capture_output=True, timeout=120)
     assert (source / "trainer_state.safetensors").read_bytes() == source_state
     state = load_state(fork / "trainer_state.safetensors")
-    assert state["config"] == {**before["config"], "violation_target": 0.01}
+    changed = {"violation_target": 0.01, "learning_rate": 0.0001}
+    assert state["config"] == {**before["config"], **changed}
+    optimizers = {name: part for name, part in state["algorithm"].items()
+                  if name.endswith("optimizer")}
+    assert before["algorithm"]["um_optimizer"]["param_groups"][0]["lr"] == 3e-4
+    for name, optimizer in optimizers.items():  # the saved rates must not override the new one
+        before_rate = before["algorithm"][name]["param_groups"][0]["lr"]
+        expected = 0.0001 if before_rate == 3e-4 else before_rate  # λ keeps its own rate
+        assert optimizer["param_groups"][0]["lr"] == expected, name
     assert (state["task"], state["seed"]) == (before["task"], before["seed"])
     assert state["counters"]["env_steps"] >= 1600
     assert state["counters"]["updates"] > before["counters"]["updates"]  # it went on training
@@ -104,5 +113,5 @@ def test_init_from_forks_a_run_with_a_changed_recipe_and_leaves_the_source_alone
     assert policy.metadata["training_config"]["violation_target"] == 0.01
     assert policy.metadata["forked_from"] == {  # the lineage, since the config alone misleads
         "run_dir": str(source), "env_steps": before["counters"]["env_steps"],
-        "changed": {"violation_target": 0.01}, "source_forked_from": None}
+        "changed": changed, "source_forked_from": None}
     assert "forked_from" not in ShieldPolicy.load(source / "policy.safetensors").metadata

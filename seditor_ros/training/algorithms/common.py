@@ -167,8 +167,16 @@ class Algorithm:
         return {name: part.state_dict() for name, part in self._stateful.items()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Weights and optimiser moments from `state`; learning rates stay this run's config.
+        torch's Optimizer.load_state_dict takes the saved rates, which would silently undo
+        a fork's `--set learning_rate=...`."""
         for name, part in self._stateful.items():
+            groups = getattr(part, "param_groups", [])  # only optimisers have them
+            configured_rates = [group["lr"] for group in groups]
             part.load_state_dict(state[name])
+            for group, rate in zip(getattr(part, "param_groups", []), configured_rates,
+                                   strict=True):
+                group["lr"] = rate
 
 
 def prefixed(prefix: str, module: nn.Module) -> dict[str, torch.Tensor]:
