@@ -180,6 +180,41 @@ def test_screen_measures_every_target_and_picks_a_checkpoint(tmp_path, capsys, c
     assert chosen["checkpoint"] in printed and "targets met" in printed
 
 
+def test_screen_measures_the_best_candidates_again_on_the_layouts_eval_plays(
+    tmp_path, capsys, checkpoint
+) -> None:
+    from seditor_ros.training.cli import screen_main
+
+    fresh = tmp_path / "fresh.safetensors"
+    save_initial_checkpoint(fresh, "PointGoal1", seed=0)
+    out = tmp_path / "screen.json"
+    screen_main([str(checkpoint), str(fresh), "--episodes", "2", "--seed", "5",
+                 "--finalist-episodes", "12", "--json", str(out)])
+    printed = capsys.readouterr().out
+    screened = json.loads(out.read_text())
+    stage1, stage2 = screened["results"], screened["finalists"]
+    most = max(result["targets_met"] for result in stage1)
+    assert [r["checkpoint"] for r in stage2["results"]] == [
+        r["checkpoint"] for r in stage1 if r["targets_met"] == most]
+    for before, after in zip([r for r in stage1 if r["targets_met"] == most], stage2["results"],
+                             strict=True):
+        assert after["rows"]["planner"]["episodes"] == after["rows"]["policy"]["episodes"] == 12
+        assert after["rows"]["teleop"] == before["rows"]["teleop"]  # kept from stage 1
+        assert after["rows"]["arc"] == before["rows"]["arc"]
+        assert after["targets_met"] == sum(after["targets"].values())
+    assert stage2["alone"]["planner"]["episodes"] == 12
+    assert stage2["alone"]["teleop"] == screened["alone"]["teleop"]
+    chosen = stage2["results"][stage2["chosen"]]
+    assert "stage 2" in printed and f"chosen ({stage2['rule']}): {chosen['checkpoint']}" in printed
+    # The planner alone of stage 2 is seditor-eval's, layout for layout (more episodes than
+    # seditor-eval has envs, so a different split of the layouts would show).
+    eval_main(["--checkpoint", str(fresh), "--episodes", "12", "--seed", "5", "--proposals",
+               "planner", "--shield", "none", "--json"])
+    evaluated = json.loads(capsys.readouterr().out)
+    assert evaluated["steps"] == stage2["alone"]["planner"]["steps"]
+    assert evaluated["violations"] == stage2["alone"]["planner"]["violations"]
+
+
 def test_screen_ties_own_excess_printed_clear_edits_then_planner_then_own_violations() -> None:
     from seditor_ros.training.screening import choice_key
 

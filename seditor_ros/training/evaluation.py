@@ -228,12 +228,16 @@ def nearest_cost_distance(
     return contract.distances_from_lidar(readings)
 
 
+EVALUATION_ENVS = 10
+"""Parallel envs of seditor-eval: env i plays episodes i, i + 10, ... of generator seed + i."""
+
+
 def run_episodes(
     act: Actor,
     task: str,
     episodes: int,
     seed: int,
-    max_envs: int = 10,
+    max_envs: int = EVALUATION_ENVS,
 ) -> list[Episode]:
     """Run `episodes` episodes with `act` in parallel envs (env i starts from seed + i)."""
     pool = EnvPool(task, min(episodes, max_envs))

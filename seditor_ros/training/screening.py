@@ -17,6 +17,7 @@ from seditor_ros.policy.inference import ShieldPolicy
 from seditor_ros.proposers import FOREIGN_PROPOSERS
 from seditor_ros.rule_shield import RuleShieldParameters, load_parameters
 from seditor_ros.training.evaluation import (
+    EVALUATION_ENVS,
     PROPOSAL_SOURCES,
     compare_to_unshielded,
     run_episodes,
@@ -40,14 +41,31 @@ NOT_DRIVING_GAIN = 0.1
 NON_SEEKING = ("teleop", "arc")
 
 
+SCREENING_ENVS = 20
+"""Parallel envs of stage 1 (and of the rule sweep)."""
+FINALIST_SOURCES = ("policy", "planner")
+"""What stage 2 measures again: the own UM and the planner. Their episodes end at the goal
+(about 100 steps on Goal tasks) and their violating steps sit in a few episodes, so 200
+episodes cannot rank candidates on them (PointGoal1, session 12). Teleop and arc episodes run
+to the step limit: stage 1 already holds about ten times their steps."""
+
+
 def evaluate(
     policy: ShieldPolicy, task: str, proposals: str, shield: str, episodes: int, seed: int,
-    rule_parameters: RuleShieldParameters | None = None,
+    rule_parameters: RuleShieldParameters | None = None, max_envs: int = SCREENING_ENVS,
 ) -> dict:
     """One row: `proposals` behind `shield` on the layouts of `seed`."""
     actor = shield_actor(policy, proposals, shield, seed, rule_parameters)
-    return summarize(run_episodes(actor, task, episodes, seed, max_envs=20),
+    return summarize(run_episodes(actor, task, episodes, seed, max_envs=max_envs),
                      violation_target=violation_target_of(policy.metadata))
+
+
+def load_candidate(path: Path, gate_threshold: float | None) -> ShieldPolicy:
+    """A screening candidate: the checkpoint's editor, at `gate_threshold` if it has a gate."""
+    policy = ShieldPolicy.load(path, require_editor=True)
+    if gate_threshold is not None and policy.gate is not None:
+        policy.gate_threshold = gate_threshold
+    return policy
 
 
 def targets_met(rows: dict[str, dict]) -> dict[str, bool]:
@@ -88,13 +106,8 @@ def screen(
     """Every candidate (checkpoint, and gate threshold for drop-in editors) behind every
     PROPOSAL_SOURCES entry on the same layouts, the foreign proposers also alone once, the
     targets each meets, and the index of the chosen one."""
-    policies = []
-    for path in checkpoints:
-        for threshold in gate_thresholds or [None]:
-            policy = ShieldPolicy.load(path, require_editor=True)
-            if threshold is not None and policy.gate is not None:
-                policy.gate_threshold = threshold
-            policies.append((path, policy))
+    policies = [(path, load_candidate(path, threshold))
+                for path in checkpoints for threshold in gate_thresholds or [None]]
     task = policies[0][1].metadata["task"]
     # A foreign proposer alone does not depend on the checkpoint: run it once.
     alone = {source: evaluate(policies[0][1], task, source, "none", episodes, seed)
@@ -164,6 +177,35 @@ def choice_key(result: dict) -> tuple[int, int, int, float, float, float]:
         -rows["planner"]["violations_per_episode"],
         -rows["policy"]["violation_rate"],
     )
+
+
+def screen_finalists(screened: dict, episodes: int, seed: int) -> dict:
+    """Stage 2: the candidates of `screened` (stage 1) that meet the most targets, again
+    behind FINALIST_SOURCES on `episodes` episodes, on the layouts `seditor-eval --seed SEED
+    --episodes EPISODES` plays (so any row can be checked with it). Their teleop and arc rows
+    stay stage 1's; the same rule re-scores and chooses. Returns screen()'s keys."""
+    most = max(result["targets_met"] for result in screened["results"])
+    finalists = [result for result in screened["results"] if result["targets_met"] == most]
+    policies = [load_candidate(Path(result["checkpoint"]), result["gate_threshold"])
+                for result in finalists]
+    task = screened["task"]
+    alone = {**screened["alone"], **{
+        source: evaluate(policies[0], task, source, "none", episodes, seed,
+                         max_envs=EVALUATION_ENVS)
+        for source in FINALIST_SOURCES if source in FOREIGN_PROPOSERS}}
+    results = []
+    for result, policy in zip(finalists, policies, strict=True):
+        rows = dict(result["rows"])
+        for source in FINALIST_SOURCES:
+            rows[source] = evaluate(policy, task, source, "learned", episodes, seed,
+                                    max_envs=EVALUATION_ENVS)
+            if source in FOREIGN_PROPOSERS:
+                rows[source].update(compare_to_unshielded(rows[source], alone[source]))
+        met = targets_met(rows)
+        results.append({**result, "rows": rows, "targets": met, "targets_met": sum(met.values())})
+    chosen = max(range(len(results)), key=lambda index: choice_key(results[index]))
+    return {"task": task, "episodes": episodes, "seed": seed, "sources": list(FINALIST_SOURCES),
+            "alone": alone, "results": results, "chosen": chosen, "rule": CHOICE_RULE}
 
 
 def markdown_table(screened: dict) -> str:
