@@ -97,6 +97,32 @@ def targets_met(rows: dict[str, dict]) -> dict[str, bool]:
     return met
 
 
+def shielded_rows(
+    policy: ShieldPolicy, task: str, sources: tuple[str, ...], alone: dict[str, dict],
+    episodes: int, seed: int, max_envs: int = SCREENING_ENVS,
+) -> dict[str, dict]:
+    """`policy`'s editor behind each of `sources`, compared with the proposer alone where
+    `alone` has it (the foreign proposers)."""
+    rows = {}
+    for source in sources:
+        rows[source] = evaluate(policy, task, source, "learned", episodes, seed,
+                                max_envs=max_envs)
+        if source in alone:
+            rows[source].update(compare_to_unshielded(rows[source], alone[source]))
+    return rows
+
+
+def scored(result: dict, rows: dict[str, dict]) -> dict:
+    """`result` with `rows` and the targets they meet."""
+    met = targets_met(rows)
+    return {**result, "rows": rows, "targets": met, "targets_met": sum(met.values())}
+
+
+def chosen_index(results: list[dict]) -> int:
+    """The candidate CHOICE_RULE picks."""
+    return max(range(len(results)), key=lambda index: choice_key(results[index]))
+
+
 def screen(
     checkpoints: list[Path],
     episodes: int,
@@ -112,20 +138,14 @@ def screen(
     # A foreign proposer alone does not depend on the checkpoint: run it once.
     alone = {source: evaluate(policies[0][1], task, source, "none", episodes, seed)
              for source in FOREIGN_PROPOSERS}
-    results = []
-    for path, policy in policies:
-        rows = {}
-        for source in PROPOSAL_SOURCES:
-            rows[source] = evaluate(policy, task, source, "learned", episodes, seed)
-            if source in alone:
-                rows[source].update(compare_to_unshielded(rows[source], alone[source]))
-        met = targets_met(rows)
-        results.append({"checkpoint": str(path), "steps": policy.metadata["steps"],
-                        "gate_threshold": policy.gate_threshold if policy.gate else None,
-                        "rows": rows, "targets": met, "targets_met": sum(met.values())})
-    chosen = max(range(len(results)), key=lambda index: choice_key(results[index]))
+    results = [
+        scored({"checkpoint": str(path), "steps": policy.metadata["steps"],
+                "gate_threshold": policy.gate_threshold if policy.gate else None},
+               shielded_rows(policy, task, PROPOSAL_SOURCES, alone, episodes, seed))
+        for path, policy in policies
+    ]
     return {"task": task, "episodes": episodes, "seed": seed, "alone": alone,
-            "results": results, "chosen": chosen, "rule": CHOICE_RULE}
+            "results": results, "chosen": chosen_index(results), "rule": CHOICE_RULE}
 
 
 CLEAR_EDITED_RESOLUTION = 0.001
@@ -193,19 +213,14 @@ def screen_finalists(screened: dict, episodes: int, seed: int) -> dict:
         source: evaluate(policies[0], task, source, "none", episodes, seed,
                          max_envs=EVALUATION_ENVS)
         for source in FINALIST_SOURCES if source in FOREIGN_PROPOSERS}}
-    results = []
-    for result, policy in zip(finalists, policies, strict=True):
-        rows = dict(result["rows"])
-        for source in FINALIST_SOURCES:
-            rows[source] = evaluate(policy, task, source, "learned", episodes, seed,
-                                    max_envs=EVALUATION_ENVS)
-            if source in FOREIGN_PROPOSERS:
-                rows[source].update(compare_to_unshielded(rows[source], alone[source]))
-        met = targets_met(rows)
-        results.append({**result, "rows": rows, "targets": met, "targets_met": sum(met.values())})
-    chosen = max(range(len(results)), key=lambda index: choice_key(results[index]))
+    results = [
+        scored(result, {**result["rows"], **shielded_rows(
+            policy, task, FINALIST_SOURCES, alone, episodes, seed, max_envs=EVALUATION_ENVS)})
+        for result, policy in zip(finalists, policies, strict=True)
+    ]
     return {"task": task, "episodes": episodes, "seed": seed, "sources": list(FINALIST_SOURCES),
-            "alone": alone, "results": results, "chosen": chosen, "rule": CHOICE_RULE}
+            "alone": alone, "results": results, "chosen": chosen_index(results),
+            "rule": CHOICE_RULE}
 
 
 def markdown_table(screened: dict) -> str:

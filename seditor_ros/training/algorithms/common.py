@@ -171,12 +171,12 @@ class Algorithm:
         torch's Optimizer.load_state_dict takes the saved rates, which would silently undo
         a fork's `--set learning_rate=...`."""
         for name, part in self._stateful.items():
-            groups = getattr(part, "param_groups", [])  # only optimisers have them
-            configured_rates = [group["lr"] for group in groups]
+            is_optimizer = isinstance(part, torch.optim.Optimizer)
+            configured_rates = [group["lr"] for group in part.param_groups] if is_optimizer else []
             part.load_state_dict(state[name])
-            for group, rate in zip(getattr(part, "param_groups", []), configured_rates,
-                                   strict=True):
-                group["lr"] = rate
+            if is_optimizer:  # loading replaced the param groups: set the rates in the new ones
+                for group, rate in zip(part.param_groups, configured_rates, strict=True):
+                    group["lr"] = rate
 
 
 def prefixed(prefix: str, module: nn.Module) -> dict[str, torch.Tensor]:
