@@ -134,7 +134,7 @@ def test_the_editor_replayed_on_a_recorded_run_publishes_the_recorded_commands(r
     commands = np.array([_twist(command) for _, command in pairs])
     # The recorded commands are edits: neither fail-safe zeros nor the proposals throughout.
     edits = np.abs(_actions(commands) - _actions(proposals)).max(axis=1)
-    assert (edits > EDIT_THRESHOLD).sum() >= 10  # changed near the hazards
+    assert (edits > EDIT_THRESHOLD).sum() >= 15  # changed near the hazards
     assert (edits < 1e-6).sum() >= 100  # left alone in the clear
     assert (np.abs(commands).max(axis=1) > 0.05).mean() > 0.9
     replayed_stamps, replayed = _replay(ros, FIXTURE, checkpoint)
