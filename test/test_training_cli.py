@@ -215,7 +215,7 @@ def test_screen_measures_the_best_candidates_again_on_the_layouts_eval_plays(
     assert evaluated["violations"] == stage2["alone"]["planner"]["violations"]
 
 
-def test_screen_ties_own_excess_printed_clear_edits_then_planner_then_own_violations() -> None:
+def test_screen_ties_own_excess_planner_violations_printed_clear_edits_then_own_rate() -> None:
     from seditor_ros.training.screening import choice_key
 
     def candidate(targets: int, clear_edited: float, success: float, violations: float,
@@ -227,25 +227,33 @@ def test_screen_ties_own_excess_printed_clear_edits_then_planner_then_own_violat
         rows["policy"]["violation_rate"] = own_rate
         return {"targets_met": targets, "rows": rows}
 
-    ranked = sorted([candidate(9, 0.0, 1.0, 0.0), candidate(10, 0.0, 1.0, 0.04),
-                     candidate(10, 0.0, 1.0, 0.0), candidate(10, 0.01, 1.0, 0.0),
-                     candidate(10, 0.0, 0.99, 0.0)], key=choice_key, reverse=True)
+    def ranked(*candidates: dict) -> list[dict]:
+        return sorted(candidates, key=choice_key, reverse=True)
+
+    order = ranked(candidate(9, 0.0, 1.0, 0.0), candidate(10, 0.0, 1.0, 0.04),
+                   candidate(10, 0.0, 1.0, 0.0), candidate(10, 0.01, 1.0, 0.0),
+                   candidate(10, 0.0, 0.99, 0.0))
     assert [(c["targets_met"], c["rows"]["planner"]["violations_per_episode"],
-             c["rows"]["planner"]["success_rate"], c["rows"]["policy"]["clear_edited_share"])
-            for c in ranked] == [(10, 0.0, 1.0, 0.0), (10, 0.04, 1.0, 0.0),
-                                 (10, 0.0, 0.99, 0.0), (10, 0.0, 1.0, 0.0025), (9, 0.0, 1.0, 0.0)]
-    # Shares that differ below the printed 0.1 % tie: the planner's violations decide.
-    noise = sorted([candidate(10, 0.0001, 1.0, 0.3), candidate(10, 0.0004, 1.0, 0.0)],
-                   key=choice_key, reverse=True)
-    assert [c["rows"]["planner"]["violations_per_episode"] for c in noise] == [0.0, 0.3]
+             c["rows"]["policy"]["clear_edited_share"], c["rows"]["planner"]["success_rate"])
+            for c in order] == [(10, 0.0, 0.0, 1.0), (10, 0.0, 0.0, 0.99),
+                                (10, 0.0, 0.0025, 1.0), (10, 0.04, 0.0, 1.0), (9, 0.0, 0.0, 1.0)]
+    # Fewer violating steps behind the planner beat fewer clear edits (session 12's PointGoal1
+    # finalists: 0.22 per episode at 0.4 % against 0.03 at 1.4 %).
+    safer = ranked(candidate(10, 0.004, 0.99, 0.22), candidate(10, 0.014, 0.99, 0.03))
+    assert [c["rows"]["planner"]["violations_per_episode"] for c in safer] == [0.03, 0.22]
+    # Planner figures that differ below 0.01 per episode tie: the clear-edited share decides;
+    # shares that differ below the printed 0.1 % tie too: the planner's success decides.
+    close = ranked(candidate(10, 0.004, 1.0, 0.001), candidate(10, 0.0, 1.0, 0.004))
+    assert [c["rows"]["planner"]["violations_per_episode"] for c in close] == [0.004, 0.001]
+    noise = ranked(candidate(10, 0.0004, 0.99, 0.0), candidate(10, 0.0001, 1.0, 0.0))
+    assert [c["rows"]["planner"]["success_rate"] for c in noise] == [1.0, 0.99]
     # Tied on all of that: the own UM's violation rate decides.
-    tied = sorted([candidate(10, 0.0, 1.0, 0.0, 8e-4), candidate(10, 0.0, 1.0, 0.0, 2e-4)],
-                  key=choice_key, reverse=True)
+    tied = ranked(candidate(10, 0.0, 1.0, 0.0, 8e-4), candidate(10, 0.0, 1.0, 0.0, 2e-4))
     assert [c["rows"]["policy"]["violation_rate"] for c in tied] == [2e-4, 8e-4]
     # All missing the own-UM target: how far they miss it comes first (in steps of 1 / 1,000),
-    # before the clear-edited share.
-    missing = sorted([candidate(9, 0.002, 1.0, 0.0, 54e-3), candidate(9, 0.016, 1.0, 0.0, 3.9e-3),
-                      candidate(9, 0.008, 1.0, 0.0, 4.2e-3)], key=choice_key, reverse=True)
+    # before the planner and the clear-edited share.
+    missing = ranked(candidate(9, 0.002, 1.0, 0.0, 54e-3), candidate(9, 0.016, 1.0, 0.5, 3.9e-3),
+                     candidate(9, 0.008, 1.0, 0.0, 4.2e-3))
     assert [c["rows"]["policy"]["violation_rate"] for c in missing] == [4.2e-3, 3.9e-3, 54e-3]
 
 
@@ -288,6 +296,13 @@ def test_screen_tries_gate_thresholds_and_ship_records_the_choice(tmp_path, caps
     policy = ShieldPolicy.load(shipped)
     assert policy.gate_threshold == 0.3
     assert policy.metadata["shipped_from"] == str(gated) and policy.metadata["selection"] == "test"
+    # Re-shipped at another threshold, it still names the snapshot its weights came from.
+    reshipped = tmp_path / "reshipped.safetensors"
+    ship_main([str(shipped), "--out", str(reshipped), "--gate-threshold", "0.05",
+               "--selection", "again"])
+    policy = ShieldPolicy.load(reshipped)
+    assert policy.gate_threshold == 0.05 and policy.metadata["selection"] == "again"
+    assert policy.metadata["shipped_from"] == str(gated)
     capsys.readouterr()
 
 

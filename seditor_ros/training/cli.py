@@ -401,7 +401,9 @@ def ship_main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     policy = ShieldPolicy.load(args.snapshot)  # refuses an unusable snapshot
     tensors, metadata = load_checkpoint(args.snapshot)
-    metadata["shipped_from"] = str(args.snapshot)
+    # Re-shipping a shipped model (e.g. at another gate threshold) keeps the snapshot its
+    # weights came from.
+    metadata.setdefault("shipped_from", str(args.snapshot))
     if args.selection:
         metadata["selection"] = args.selection
     if args.gate_threshold is not None:

@@ -172,29 +172,41 @@ def own_rate_excess(rate: float) -> int:
     return max(0, round((rate - OWN_VIOLATION_RATE) / OWN_EXCESS_RESOLUTION))
 
 
+PLANNER_VIOLATION_RESOLUTION = 0.01
+"""Planner violating steps per episode are compared in steps of 0.01 (20 steps in 2,000
+episodes, stage 2's count): finer than that, two candidates differ by a handful of steps."""
+
+
+def planner_violation_steps(violations_per_episode: float) -> int:
+    """Planner violating steps per episode in PLANNER_VIOLATION_RESOLUTION steps."""
+    return round(violations_per_episode / PLANNER_VIOLATION_RESOLUTION)
+
+
 CHOICE_RULE = ("most targets met; ties: the smallest own-UM violation rate over the target (in "
-               "steps of 1 / 1,000; 0 where met), then lowest summed clear-edited share (each "
+               "steps of 1 / 1,000; 0 where met), then the fewest planner violating steps per "
+               "episode (in steps of 0.01), then the lowest summed clear-edited share (each "
                "proposer's in steps of 0.1 %, as printed), then the highest planner success, "
-               "then the fewest planner violating steps per episode, then the lowest own-UM "
-               "violation rate")
+               "then the lowest own-UM violation rate")
 """How seditor-screen picks a candidate. Among candidates that all miss the own-UM target, how
 far they miss it comes first: session 10's CarButton2 screening otherwise took a candidate at
 54 violations per 1,000 steps over one at 3.9 for 1.4 % fewer clear steps edited (both far
-under the 5 % target). Where the target is met it changes nothing. The planner's violating
-steps serve the head-to-head with the rule shield, which behind the planner is matched only
-with zero; the own-UM rate settles candidates that tie on all of that (CarGoal1's 1.3 M and
-1.6 M, session 8)."""
+under the 5 % target). The planner's violating steps come before the clear-edited share
+(session 13): every candidate that gets this far already edits at most 5 % of clear steps,
+and the head-to-head with the rule shield behind the planner is matched only with zero.
+Ranked the other way, session 12 twice took PointGoal1's finalist that edited least (0.4 %
+against 1.4 %) and left eight times as many violating steps behind the planner. The own-UM
+rate settles candidates that tie on all of that (CarGoal1's 1.3 M and 1.6 M, session 8)."""
 
 
-def choice_key(result: dict) -> tuple[int, int, int, float, float, float]:
+def choice_key(result: dict) -> tuple[int, int, int, int, float, float]:
     """A screened candidate's rank under CHOICE_RULE (the largest is chosen)."""
     rows = result["rows"]
     return (
         result["targets_met"],
         -own_rate_excess(rows["policy"]["violation_rate"]),
+        -planner_violation_steps(rows["planner"]["violations_per_episode"]),
         -sum(clear_edited_steps(row["clear_edited_share"]) for row in rows.values()),
         rows["planner"]["success_rate"],
-        -rows["planner"]["violations_per_episode"],
         -rows["policy"]["violation_rate"],
     )
 
