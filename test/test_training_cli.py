@@ -131,6 +131,34 @@ def test_eval_shields_a_foreign_proposer_or_runs_it_alone(tmp_path, capsys, chec
     assert rule["violations"] < planner_alone["violations"] or planner_alone["violations"] == 0
 
 
+def test_the_chained_shield_is_the_rule_shield_on_the_editors_output(checkpoint) -> None:
+    """`--shield chained`: the editor's action goes through the rule shield, as with the two
+    nodes in series (safety_editor's cmd_vel remapped to rule_shield's proposal)."""
+    from seditor_ros.policy.inference import ShieldPolicy
+    from seditor_ros.rule_shield import load_parameters, shield_actions
+    from seditor_ros.training.envs import EnvPool
+    from seditor_ros.training.evaluation import shield_actor
+
+    policy = ShieldPolicy.load(checkpoint)
+    parameters = load_parameters("point")
+    actors = {shield: shield_actor(policy, "planner", shield, seed=3)
+              for shield in ("learned", "chained")}
+    pool = EnvPool("PointGoal1", 4)
+    observations = pool.reset(3)
+    start = np.ones(4, dtype=bool)
+    changed = 0
+    for _ in range(60):
+        edited, proposed = actors["learned"](observations, start)
+        chained, chained_proposed = actors["chained"](observations, start)
+        np.testing.assert_array_equal(chained_proposed, proposed)
+        np.testing.assert_array_equal(
+            chained, shield_actions(policy.layout, observations, edited, parameters))
+        changed += int((np.abs(chained - edited) > 1e-6).any())
+        step = pool.step(chained)
+        observations, start = step.observations, step.done
+    assert changed > 0  # the rule shield acted on some of the editor's actions
+
+
 def test_eval_counts_the_violating_steps_where_the_shield_acted() -> None:
     """A violating step counts as acted on when the executed action differs from the
     proposal at all: never for the planner alone, at every step for a shield that always
@@ -140,9 +168,13 @@ def test_eval_counts_the_violating_steps_where_the_shield_acted() -> None:
     def nudge(proposals):
         return np.where(proposals > 0, proposals - 0.01, proposals + 0.01)
 
-    alone = summarize(run_episodes(planner_actor(), "PointGoal1", 10, seed=20000))
+    episodes = run_episodes(planner_actor(), "PointGoal1", 10, seed=20000)
+    alone = summarize(episodes)
     nudged = summarize(run_episodes(planner_actor(nudge), "PointGoal1", 10, seed=20000))
     assert alone["violations"] > 0 and nudged["violations"] > 0  # the planner drives into hazards
+    # The violating steps sit in a few of the episodes, each counted once.
+    assert alone["violating_episodes"] == sum(episode.violations > 0 for episode in episodes)
+    assert 0 < alone["violating_episodes"] < alone["violations"]
     assert alone["violating_acted_share"] == 0.0
     assert nudged["violating_acted_share"] == 1.0
     assert nudged["violating_acted_share_ci95"][0] > 0.5

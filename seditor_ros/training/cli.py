@@ -168,7 +168,8 @@ def eval_main(argv: list[str] | None = None) -> None:
                              "walk, or a constant arc per episode (never seeks the goal)")
     parser.add_argument("--shield", choices=SHIELDS, default="learned",
                         help="what edits the proposals: the checkpoint's editor, the rule-based "
-                             "shield (collision_monitor style, config/rule_shield.yaml), or "
+                             "shield (collision_monitor style, config/rule_shield.yaml), the "
+                             "editor then the rule shield (chained: two nodes in series), or "
                              "none (the unshielded baseline)")
     parser.add_argument("--rule-config", type=Path,
                         help="rule shield parameters (default: config/rule_shield.yaml)")
@@ -189,7 +190,7 @@ def eval_main(argv: list[str] | None = None) -> None:
     task = args.task or policy.metadata["task"]
     shield = args.shield if policy.has_editor or args.shield == "rule" else "none"
     rule_parameters = None
-    if shield == "rule":
+    if shield in ("rule", "chained"):
         rule_parameters = load_parameters(policy.layout.robot, args.rule_config)
         overrides = {name: float(value) for name, _, value in
                      (pair.partition("=") for pair in args.rule_set)}

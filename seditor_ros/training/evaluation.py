@@ -39,9 +39,10 @@ PROGRESS_DISTANCE = 0.05
 """An episode is stuck when for STUCK_SECONDS of simulated time the goal distance never
 came PROGRESS_DISTANCE m below its best so far (issue: robots held in a stop zone)."""
 
-SHIELDS = ("learned", "rule", "none")
+SHIELDS = ("learned", "rule", "chained", "none")
 """What edits the proposals: the checkpoint's editor, the rule-based shield
-(seditor_ros.rule_shield, collision_monitor style), or nothing."""
+(seditor_ros.rule_shield, collision_monitor style), the editor's output through the rule
+shield (the two nodes in series, the rule shield last), or nothing."""
 
 Actor = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 """(stacked observations (N, D), episode_start (N,)) -> (executed a, proposal â), (N, 2)."""
@@ -137,6 +138,9 @@ def summarize(
         "violations": int(violations.sum()),
         "violations_per_episode": float(violations.mean()),
         "violations_per_episode_ci95": mean_interval(violations),
+        # Violating steps come in runs (a robot inside a hazard), so say how many episodes hold
+        # them: 13 steps in 3 of 2,000 episodes is not 13 scattered ones.
+        "violating_episodes": int(np.count_nonzero(violations)),
         "episode_length": float(steps.mean()),
         "episode_length_ci95": mean_interval(steps),
         "return": float(returns.mean()),
@@ -194,14 +198,15 @@ def shield_actor(
 ) -> Actor:
     """An Actor: `proposals` (a PROPOSAL_SOURCES entry, seeded with `seed`) propose and
     `shield` (a SHIELDS entry) edits them: the policy's editor (where it has one), the rule
-    shield with `rule_parameters` (default: config/rule_shield.yaml), or none."""
+    shield with `rule_parameters` (default: config/rule_shield.yaml), the two in series, or
+    none."""
     if proposals not in PROPOSAL_SOURCES:
         raise ValueError(f"proposals must be one of {PROPOSAL_SOURCES}, got {proposals!r}")
     if shield not in SHIELDS:
         raise ValueError(f"shield must be one of {SHIELDS}, got {shield!r}")
     layout = policy.layout
     proposer = None if proposals == "policy" else FOREIGN_PROPOSERS[proposals](layout, seed)
-    if shield == "rule" and rule_parameters is None:
+    if shield in ("rule", "chained") and rule_parameters is None:
         rule_parameters = load_parameters(layout.robot)
 
     def act(observations: np.ndarray, episode_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -211,7 +216,9 @@ def shield_actor(
             proposed = proposer(observations, episode_start)
         if shield == "rule":
             return shield_actions(layout, observations, proposed, rule_parameters), proposed
-        executed = policy.act(observations, proposals=proposed, editing=shield == "learned")
+        executed = policy.act(observations, proposals=proposed, editing=shield != "none")
+        if shield == "chained":
+            executed = shield_actions(layout, observations, executed, rule_parameters)
         return executed, proposed
 
     return act

@@ -2,11 +2,11 @@
 
     .venv/bin/python test/data/make_editor_replay.py
 
-Two PointGoal1 episodes from seed 24 (96 and 78 steps, both reach the goal) of sim_bridge
+Two PointGoal1 episodes from seed 24 (93 and 78 steps, both reach the goal) of sim_bridge
 -> goal_planner -> safety_editor (the shipped checkpoint) in stamped lockstep, recorded
 with every sensor topic, the proposals, the commands and /diagnostics (about 100 kB). The
-planner drives past hazards; the editor changes 18 of the 174 proposals by more than 0.1
-and leaves 156 exactly alone; the second episode restarts the stamps and the frame stack.
+planner drives past hazards; the editor changes 29 of the 171 proposals by more than 0.1
+and leaves 142 exactly alone; the second episode restarts the stamps and the frame stack.
 Run it again when the shipped checkpoint or the editor's behaviour changes on purpose;
 the file's metadata record says what it was made with.
 """
