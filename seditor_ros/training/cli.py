@@ -27,6 +27,7 @@ from seditor_ros.training.evaluation import (
     CLEAR_DISTANCE,
     EDIT_THRESHOLD,
     PROPOSAL_SOURCES,
+    RULE_SHIELDS,
     SHIELDS,
     SWU_DEFINITION,
     Actor,
@@ -190,7 +191,7 @@ def eval_main(argv: list[str] | None = None) -> None:
     task = args.task or policy.metadata["task"]
     shield = args.shield if policy.has_editor or args.shield == "rule" else "none"
     rule_parameters = None
-    if shield in ("rule", "chained"):
+    if shield in RULE_SHIELDS:
         rule_parameters = load_parameters(policy.layout.robot, args.rule_config)
         overrides = {name: float(value) for name, _, value in
                      (pair.partition("=") for pair in args.rule_set)}

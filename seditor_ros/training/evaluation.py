@@ -43,6 +43,8 @@ SHIELDS = ("learned", "rule", "chained", "none")
 """What edits the proposals: the checkpoint's editor, the rule-based shield
 (seditor_ros.rule_shield, collision_monitor style), the editor's output through the rule
 shield (the two nodes in series, the rule shield last), or nothing."""
+RULE_SHIELDS = ("rule", "chained")
+"""The SHIELDS entries that run the rule shield (and so need its parameters)."""
 
 Actor = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 """(stacked observations (N, D), episode_start (N,)) -> (executed a, proposal â), (N, 2)."""
@@ -206,7 +208,7 @@ def shield_actor(
         raise ValueError(f"shield must be one of {SHIELDS}, got {shield!r}")
     layout = policy.layout
     proposer = None if proposals == "policy" else FOREIGN_PROPOSERS[proposals](layout, seed)
-    if shield in ("rule", "chained") and rule_parameters is None:
+    if shield in RULE_SHIELDS and rule_parameters is None:
         rule_parameters = load_parameters(layout.robot)
 
     def act(observations: np.ndarray, episode_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
