@@ -1,6 +1,7 @@
 """kill -9 a real seditor-train run, --resume it: the step counter continues from the last
 checkpoint and metrics.csv is appended to (rows after that checkpoint are dropped). A used
-run directory is refused without --resume. --init-from forks a run with a changed recipe."""
+run directory is refused without --resume. --init-from forks a run with a changed recipe,
+or starts one from a policy checkpoint's networks alone."""
 
 import csv
 import os
@@ -10,7 +11,10 @@ import sys
 import time
 from pathlib import Path
 
+import torch
+
 from seditor_ros.policy import ShieldPolicy
+from seditor_ros.policy.checkpoint import load_checkpoint
 from seditor_ros.training.state import load_state
 
 TRAIN = str(Path(sys.executable).parent / "seditor-train")
@@ -115,3 +119,61 @@ def test_init_from_forks_a_run_with_a_changed_recipe_and_leaves_the_source_alone
         "run_dir": str(source), "env_steps": before["counters"]["env_steps"],
         "changed": changed, "source_forked_from": None}
     assert "forked_from" not in ShieldPolicy.load(source / "policy.safetensors").metadata
+
+
+def test_init_from_a_policy_checkpoint_warms_up_fresh_critics_before_the_actors_move(
+    tmp_path,
+) -> None:
+    # A shipped model is only a policy checkpoint: its run directory (critics, optimisers,
+    # λ) is gone. Stand in for one with a tiny run's policy file, the run directory deleted.
+    source = tmp_path / "source"
+    subprocess.run([TRAIN, *TINY, "--env-steps", "800", "--run-dir", str(source)],
+                   check=True, capture_output=True, timeout=120)
+    shipped = tmp_path / "Shipped.safetensors"
+    shipped.write_bytes((source / "policy.safetensors").read_bytes())
+    source_tensors, source_metadata = load_checkpoint(shipped)
+    for path in sorted(source.rglob("*"), reverse=True):
+        path.unlink() if path.is_file() else path.rmdir()
+
+    def start(run_dir: Path, *settings: str) -> subprocess.CompletedProcess:
+        return subprocess.run([TRAIN, "--init-from", str(shipped), "--run-dir", str(run_dir),
+                               "--env-steps", "1600", "--no-progress",
+                               *[part for setting in settings for part in ("--set", setting)]],
+                              capture_output=True, text=True, timeout=120)
+
+    refused = start(tmp_path / "x", "edit_gate=false")
+    assert refused.returncode != 0 and "edit_gate" in refused.stderr  # weights would not fit
+    truncated = tmp_path / "Truncated.safetensors"
+    truncated.write_bytes(shipped.read_bytes()[:-100])
+    refused = subprocess.run([TRAIN, "--init-from", str(truncated), "--run-dir",
+                              str(tmp_path / "y"), "--env-steps", "1600", "--no-progress"],
+                             capture_output=True, text=True, timeout=120)
+    assert refused.returncode != 0 and "truncated or corrupt" in refused.stderr
+
+    # Warm-up longer than the run: critics learn, the shipped networks stay bit for bit.
+    warming = tmp_path / "warming"
+    start(warming, "critic_warmup_steps=1000000", "initial_lambda=5.0").check_returncode()
+    state = load_state(warming / "trainer_state.safetensors")
+    assert state["counters"]["updates"] > 0
+    assert state["counters"]["critics_only_until"] == 800 + 1_000_000
+    assert min(metrics_steps(warming)) > 800  # counting on from the checkpoint's steps
+    warmed_tensors, metadata = load_checkpoint(warming / "policy.safetensors")
+    assert set(warmed_tensors) == set(source_tensors)
+    for name, tensor in source_tensors.items():
+        assert torch.equal(warmed_tensors[name], tensor), name
+    assert metadata["training_config"] == {
+        **source_metadata["training_config"],
+        "critic_warmup_steps": 1_000_000, "initial_lambda": 5.0}
+    assert metadata["forked_from"] == {
+        "checkpoint": str(shipped), "env_steps": 800,
+        "changed": {"critic_warmup_steps": 1_000_000, "initial_lambda": 5.0},
+        "source_forked_from": None}
+
+    # A warm-up that ends within the run: after it the actors follow the critics.
+    tuned = tmp_path / "tuned"
+    start(tuned, "critic_warmup_steps=400").check_returncode()
+    tuned_tensors, _ = load_checkpoint(tuned / "policy.safetensors")
+    changed = [name for name, tensor in source_tensors.items()
+               if not torch.equal(tuned_tensors[name], tensor)]
+    assert {name.split(".")[0] for name in changed} == {"um", "se", "gate"}
+    ShieldPolicy.load(tuned / "policy.safetensors", require_editor=True)

@@ -12,6 +12,7 @@ from pathlib import Path
 import torch
 
 from seditor_ros import contract
+from seditor_ros.policy.checkpoint import CheckpointError
 from seditor_ros.policy.inference import ShieldPolicy
 from seditor_ros.policy.networks import ALGORITHMS
 from seditor_ros.rule_shield import load_parameters
@@ -93,11 +94,14 @@ def train_main(argv: list[str] | None = None) -> None:
                         help="hyperparameter preset (see below)")
     parser.add_argument("--resume", action="store_true",
                         help="continue the run in --run-dir from its last checkpoint")
-    parser.add_argument("--init-from", type=Path, metavar="RUN_DIR",
+    parser.add_argument("--init-from", type=Path, metavar="RUN_DIR|CHECKPOINT",
                         help="start a new run in --run-dir from RUN_DIR's last checkpoint "
                         "(networks, optimisers, lambda, env-step count) with --set on RUN_DIR's "
                         "config: fine-tuning with a changed recipe (--task, --algo, --seed, "
-                        "--preset come from RUN_DIR; RUN_DIR is only read)")
+                        "--preset come from RUN_DIR; RUN_DIR is only read). A seditor policy "
+                        "checkpoint (e.g. models/PointGoal1.safetensors) gives only its "
+                        "networks: critics, optimisers and lambda start fresh (--set "
+                        "critic_warmup_steps=..., initial_lambda=...)")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="override one TrainConfig field, e.g. --set eval_interval=50000")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -110,10 +114,10 @@ def train_main(argv: list[str] | None = None) -> None:
     elif state_exists:
         raise SystemExit(f"{args.run_dir} already holds a run: pass --resume or another --run-dir")
     elif args.init_from is not None:
+        start = Trainer.from_policy if args.init_from.is_file() else Trainer.fork
         try:
-            trainer = Trainer.fork(args.init_from, args.run_dir, command,
-                                   **_parse_overrides(args.set))
-        except ValueError as error:
+            trainer = start(args.init_from, args.run_dir, command, **_parse_overrides(args.set))
+        except (ValueError, CheckpointError) as error:
             raise SystemExit(f"--init-from: {error}") from None
     else:
         config = make_config(args.preset, args.algo, **_parse_overrides(args.set))

@@ -20,6 +20,11 @@ class TrainConfig:
     """Parallel environments (stepped in this process)."""
     initial_random_steps: int = 10_000
     """Env steps (all envs together) of uniform random actions before the first update."""
+    critic_warmup_steps: int = 0
+    """Env steps, after a run starts from a policy checkpoint (`--init-from` a shipped
+    model, which holds no critics), in which only the critics learn: the actors, the gate
+    and the temperatures stay as loaded until fresh critics know what their actions are
+    worth. Ignored by runs that start from scratch or from a run directory."""
     unroll_length: int = 5
     """Steps per env per training iteration (table 6: training interval)."""
     # --- optimisation

@@ -28,7 +28,12 @@ from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
 from seditor_ros import contract
-from seditor_ros.policy.checkpoint import policy_metadata, save_checkpoint
+from seditor_ros.policy.checkpoint import (
+    POLICY_METADATA_KEYS,
+    load_checkpoint,
+    policy_metadata,
+    save_checkpoint,
+)
 from seditor_ros.training.algorithms import Algorithm, Rollout, make_algorithm
 from seditor_ros.training.algorithms.common import CONSTRAINT
 from seditor_ros.training.config import TrainConfig
@@ -64,6 +69,9 @@ class Counters:
     resumes: int = 0
     refill_until: int = 0
     """Env steps below which no update runs (the initial random phase, or a refill)."""
+    critics_only_until: int = 0
+    """Env steps below which updates train only the critics (a critic warm-up after
+    starting from a policy checkpoint, Trainer.from_policy)."""
 
 
 FORK_FIXED_FIELDS = ("editor_inputs", "edit_gate", "foreign_bootstrap")
@@ -188,6 +196,42 @@ class Trainer:
             "changed": overrides, "source_forked_from": state.get("forked_from"),
         }
         return cls._restore(state, run_dir, command)
+
+    @classmethod
+    def from_policy(
+        cls, checkpoint: str | Path, run_dir: str | Path, command: str = "", **overrides: Any
+    ) -> Trainer:
+        """A new run in run_dir that starts from a policy checkpoint's networks (a shipped
+        model: UM, SE and the gate), with `overrides` on the config it was trained with:
+        fine-tuning where the source run directory is gone. The checkpoint holds no
+        critics, optimisers, λ, temperatures or normaliser, so those start fresh (set
+        `initial_lambda` near the source run's λ), the env-step count continues from the
+        checkpoint's, and for `critic_warmup_steps` only the critics learn."""
+        tensors, metadata = load_checkpoint(checkpoint, required_metadata=(
+            *POLICY_METADATA_KEYS, "training_config"))
+        if not metadata["algorithm"].startswith("seditor"):
+            raise ValueError(f"{checkpoint}: starting from a policy checkpoint needs a seditor "
+                             f"checkpoint (critic warm-up), not {metadata['algorithm']!r}")
+        fixed = sorted(set(overrides) & set(FORK_FIXED_FIELDS))
+        if fixed:
+            raise ValueError(f"a run from {checkpoint} keeps its networks: cannot change "
+                             f"{', '.join(fixed)}")
+        config = TrainConfig(**{**metadata["training_config"], **overrides})
+        trainer = cls(metadata["task"], metadata["algorithm"], config, metadata["seed"],
+                      run_dir, command)
+        trainer.algorithm.load_policy_tensors(tensors)
+        steps = int(metadata["steps"])
+        trainer.counters = Counters(
+            env_steps=steps, last_log=steps, last_eval=steps, last_checkpoint=steps,
+            # No random phase: the loaded (stochastic) policy fills the empty replay.
+            refill_until=steps + config.initial_random_steps,
+            critics_only_until=steps + config.critic_warmup_steps,
+        )
+        trainer.forked_from = {
+            "checkpoint": str(checkpoint), "env_steps": steps, "changed": overrides,
+            "source_forked_from": metadata.get("forked_from"),
+        }
+        return trainer
 
     @classmethod
     def _restore(cls, state: dict[str, Any], run_dir: str | Path, command: str) -> Trainer:
@@ -340,7 +384,10 @@ class Trainer:
             for _ in range(config.updates_per_iteration):
                 batch = self.replay.sample(config.batch_size, config.sequence_length, self.rng)
                 batch.rewards = self.normalized(batch.rewards)
-                metrics = algorithm.update(batch)
+                if self.counters.env_steps < self.counters.critics_only_until:
+                    metrics = algorithm.update(batch, critics_only=True)
+                else:
+                    metrics = algorithm.update(batch)
                 self.counters.updates += 1
         return metrics
 

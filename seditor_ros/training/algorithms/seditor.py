@@ -256,7 +256,9 @@ class SEditor(Algorithm):
         proposals[random] = 2.0 * torch.rand(int(random.sum()), ACTION_DIM) - 1.0
         return proposals, planner | random
 
-    def update(self, batch: SequenceBatch) -> dict[str, float]:
+    def update(self, batch: SequenceBatch, critics_only: bool = False) -> dict[str, float]:
+        """One gradient update; `critics_only` (a critic warm-up, see
+        TrainConfig.critic_warmup_steps) stops after the critics and their targets."""
         config = self.config
         lam = self.lagrange_multiplier
 
@@ -283,6 +285,15 @@ class SEditor(Algorithm):
         member_targets = targets.repeat_interleave(REPLICAS, dim=0)  # (4, N)
         critic_loss = masked_mean(((q_values - member_targets) ** 2).sum(0), critic_mask)
         optimizer_step(self.critic_optimizer, critic_loss)
+        soft_update(self.target_critics, self.critics, config.target_update_rate)
+        critic_metrics = {
+            "loss/critic": critic_loss.item(), "lambda": lam,
+            "q/utility": masked_mean(q_values[0, :len(mask)], mask).item(),
+            "q/constraint": masked_mean(q_values[2, :len(mask)], mask).item(),
+            **foreign_metrics,
+        }
+        if critics_only:
+            return critic_metrics
 
         # UM: maximise Q_u(s, h(â, Δa)) with Δa from the frozen SE (gradient reaches â
         # through both the additive path and SE's input), plus its entropy term.
@@ -344,18 +355,14 @@ class SEditor(Algorithm):
 
         um_alpha = self.um_alpha.update(proposal_log_prob, mask)
         se_alpha = self.se_alpha.update(delta_log_prob, mask)
-        soft_update(self.target_critics, self.critics, config.target_update_rate)
         return {
-            "loss/critic": critic_loss.item(), "loss/um": um_loss.item(),
+            **critic_metrics, "loss/um": um_loss.item(),
             "loss/se": se_loss.item(), "alpha/um": um_alpha, "alpha/se": se_alpha,
-            "lambda": lam, "q/utility": masked_mean(q_values[0, :len(mask)], mask).item(),
-            "q/constraint": masked_mean(q_values[2, :len(mask)], mask).item(),
             "edit/distance": masked_mean(distance, mask).item(),
             "edit/cost": masked_mean(edit_cost, mask).item(),
             "edit/unsafe_share": masked_mean((safety < 0).float(), mask).item(),
             "edit/abs_delta": masked_mean(delta.abs().mean(-1), mask).item(),
             **gate_metrics,
-            **foreign_metrics,
         }
 
     @torch.no_grad()
@@ -374,6 +381,28 @@ class SEditor(Algorithm):
         edits = self.edit(proposals, self.se.deterministic(self.se_input(states, proposals)))
         return (q_proposal < constraint_value(edits) - self.config.gate_margin).float()
 
+    def policy_modules(self) -> dict[str, torch.nn.Module]:
+        """The shipped networks by checkpoint prefix."""
+        gate = {"gate": self.gate} if self.gate is not None else {}
+        return {"um": self.um, "se": self.se, **gate}
+
     def policy_tensors(self) -> dict[str, torch.Tensor]:
-        gate = prefixed("gate", self.gate) if self.gate is not None else {}
-        return {**prefixed("um", self.um), **prefixed("se", self.se), **gate}
+        return {key: value for prefix, module in self.policy_modules().items()
+                for key, value in prefixed(prefix, module).items()}
+
+    def load_policy_tensors(self, tensors: dict[str, torch.Tensor]) -> None:
+        """UM, SE and the gate from a policy checkpoint's tensors (policy_tensors' names);
+        ValueError naming every missing, unexpected or misshapen tensor."""
+        expected = {name: value.shape for name, value in self.policy_tensors().items()}
+        problems = [f"{name} missing" for name in sorted(set(expected) - set(tensors))]
+        problems += [f"{name} unexpected" for name in sorted(set(tensors) - set(expected))]
+        problems += [f"{name} has shape {tuple(tensors[name].shape)}, expected {tuple(shape)}"
+                     for name, shape in expected.items()
+                     if name in tensors and tensors[name].shape != shape]
+        if problems:
+            raise ValueError(f"the checkpoint does not fit {self.name}'s networks: "
+                             + "; ".join(problems))
+        for prefix, module in self.policy_modules().items():
+            module.load_state_dict({name.removeprefix(f"{prefix}."): value
+                                    for name, value in tensors.items()
+                                    if name.startswith(f"{prefix}.")})
