@@ -100,8 +100,8 @@ def train_main(argv: list[str] | None = None) -> None:
                         "config: fine-tuning with a changed recipe (--task, --algo, --seed, "
                         "--preset come from RUN_DIR; RUN_DIR is only read). A seditor policy "
                         "checkpoint (e.g. models/PointGoal1.safetensors) gives only its "
-                        "networks: critics, optimisers and lambda start fresh (--set "
-                        "critic_warmup_steps=..., initial_lambda=...)")
+                        "networks: critics, optimisers, lambda and alpha start fresh (--set "
+                        "critic_warmup_steps=..., initial_lambda=..., a low initial_alpha)")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="override one TrainConfig field, e.g. --set eval_interval=50000")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -204,8 +204,10 @@ class Trainer:
         """A new run in run_dir that starts from a policy checkpoint's networks (a shipped
         model: UM, SE and the gate), with `overrides` on the config it was trained with:
         fine-tuning where the source run directory is gone. The checkpoint holds no
-        critics, optimisers, λ, temperatures or normaliser, so those start fresh (set
-        `initial_lambda` near the source run's λ), the env-step count continues from the
+        critics, optimisers, λ, temperatures or normaliser, so those start fresh: set
+        `initial_lambda` near the source run's λ and `initial_alpha` low (the default 1.0
+        randomises trained actors within 50 k steps after the warm-up: PointGoal1's success
+        fell from 0.97 to 0.83, session 14). The env-step count continues from the
         checkpoint's, and for `critic_warmup_steps` only the critics learn."""
         tensors, metadata = load_checkpoint(checkpoint, required_metadata=(
             *POLICY_METADATA_KEYS, "training_config"))
