@@ -169,17 +169,9 @@ def test_init_from_a_policy_checkpoint_warms_up_fresh_critics_before_the_actors_
         "changed": {"critic_warmup_steps": 1_000_000, "initial_lambda": 5.0},
         "source_forked_from": None}
 
-    # A warm-up that ends within the run: after it the actors follow the critics, at a
-    # fraction of the critics' learning rate.
+    # A warm-up that ends within the run: after it the actors follow the critics.
     tuned = tmp_path / "tuned"
-    start(tuned, "critic_warmup_steps=400", "actor_learning_rate_scale=0.5").check_returncode()
-    rates = {name: part["param_groups"][0]["lr"] for name, part in
-             load_state(tuned / "trainer_state.safetensors")["algorithm"].items()
-             if name.endswith("optimizer")}
-    critic_rate = source_metadata["training_config"]["learning_rate"]
-    assert rates["critic_optimizer"] == critic_rate
-    for actor in ("um", "se", "gate"):
-        assert rates[f"{actor}_optimizer"] == 0.5 * critic_rate, actor
+    start(tuned, "critic_warmup_steps=400").check_returncode()
     tuned_tensors, _ = load_checkpoint(tuned / "policy.safetensors")
     changed = [name for name, tensor in source_tensors.items()
                if not torch.equal(tuned_tensors[name], tensor)]

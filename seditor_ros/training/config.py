@@ -30,10 +30,6 @@ class TrainConfig:
     # --- optimisation
     learning_rate: float = 3e-4
     """Adam learning rate of policies, critics and temperatures."""
-    actor_learning_rate_scale: float = 1.0
-    """SEditor's UM, SE and gate learn at this multiple of learning_rate (critics and
-    temperatures at learning_rate itself): below 1 for fine-tuning trained actors behind
-    fresh critics, which they would otherwise chase into the critics' errors."""
     batch_size: int = 1024
     """Sequences per mini-batch (off-policy); on-policy updates use the whole rollout."""
     sequence_length: int = 8

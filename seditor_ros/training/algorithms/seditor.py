@@ -86,9 +86,8 @@ class SEditor(Algorithm):
         self.critics = EnsembleMLP(2 * REPLICAS, observation_dim + ACTION_DIM + foreign_input)
         self.target_critics = copy.deepcopy(self.critics).requires_grad_(False)
         lr = config.learning_rate
-        actor_lr = lr * config.actor_learning_rate_scale
-        self.um_optimizer = torch.optim.Adam(self.um.parameters(), lr=actor_lr)
-        self.se_optimizer = torch.optim.Adam(self.se.parameters(), lr=actor_lr)
+        self.um_optimizer = torch.optim.Adam(self.um.parameters(), lr=lr)
+        self.se_optimizer = torch.optim.Adam(self.se.parameters(), lr=lr)
         self.critic_optimizer = torch.optim.Adam(self.critics.parameters(), lr=lr)
         self.gate = EditGate(editor_layout.stacked_dim + ACTION_DIM) if config.edit_gate else None
         target_entropy = config.target_entropy_per_dim * ACTION_DIM
@@ -106,7 +105,7 @@ class SEditor(Algorithm):
             "lagrangian": self.lagrangian, "lagrangian_optimizer": self.lagrangian.optimizer,
         }
         if self.gate is not None:
-            self.gate_optimizer = torch.optim.Adam(self.gate.parameters(), lr=actor_lr)
+            self.gate_optimizer = torch.optim.Adam(self.gate.parameters(), lr=lr)
             self._stateful.update(gate=self.gate, gate_optimizer=self.gate_optimizer)
         self.proposers: dict[str, Proposer] = {
             name: make(layout, seed) for name, make in FOREIGN_PROPOSERS.items()
