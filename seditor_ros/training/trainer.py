@@ -206,9 +206,12 @@ class Trainer:
         fine-tuning where the source run directory is gone. The checkpoint holds no
         critics, optimisers, λ, temperatures or normaliser, so those start fresh: set
         `initial_lambda` near the source run's λ and `initial_alpha` low (the default 1.0
-        randomises trained actors within 50 k steps after the warm-up: PointGoal1's success
-        fell from 0.97 to 0.83, session 14). The env-step count continues from the
-        checkpoint's, and for `critic_warmup_steps` only the critics learn."""
+        randomises trained actors within 50 k steps after the warm-up: PointGoal1's training
+        success fell from 0.97 to 0.80, session 14). The env-step count continues from the
+        checkpoint's, and for `critic_warmup_steps` only the critics learn. Critics that
+        have seen only a safe editor's rollouts mislead it: every setting tried on
+        PointGoal1 raised its violations 11-20x after the warm-up (docs/results.md,
+        session 14)."""
         tensors, metadata = load_checkpoint(checkpoint, required_metadata=(
             *POLICY_METADATA_KEYS, "training_config"))
         if not metadata["algorithm"].startswith("seditor"):
