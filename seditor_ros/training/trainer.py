@@ -30,6 +30,8 @@ from tqdm import tqdm
 from seditor_ros import contract
 from seditor_ros.policy.checkpoint import (
     POLICY_METADATA_KEYS,
+    CheckpointError,
+    check_tensor_shapes,
     load_checkpoint,
     policy_metadata,
     save_checkpoint,
@@ -76,6 +78,15 @@ class Counters:
 
 FORK_FIXED_FIELDS = ("editor_inputs", "edit_gate", "foreign_bootstrap")
 """TrainConfig fields that decide the networks' inputs: a fork (Trainer.fork) keeps them."""
+
+
+def refuse_fixed_fields(source: str | Path, overrides: dict[str, Any]) -> None:
+    """ValueError if `overrides` change a field that shapes the networks (FORK_FIXED_FIELDS):
+    the weights of `source` would not fit."""
+    fixed = sorted(set(overrides) & set(FORK_FIXED_FIELDS))
+    if fixed:
+        raise ValueError(f"a run from {source} keeps its networks: cannot change "
+                         f"{', '.join(fixed)}")
 
 
 @dataclass
@@ -182,10 +193,7 @@ class Trainer:
         optimisers, λ, normaliser, env-step count) with `overrides` on its config: fine-tuning
         with a changed recipe. source_dir is only read. Fields that shape the networks
         (FORK_FIXED_FIELDS) cannot change: the saved weights would not fit."""
-        fixed = sorted(set(overrides) & set(FORK_FIXED_FIELDS))
-        if fixed:
-            raise ValueError(f"a fork keeps the networks of {source_dir}: cannot change "
-                             f"{', '.join(fixed)}")
+        refuse_fixed_fields(source_dir, overrides)
         source_state = Path(source_dir) / STATE_FILE
         if not source_state.exists():
             raise ValueError(f"no {STATE_FILE} in {source_dir}")
@@ -217,13 +225,17 @@ class Trainer:
         if not metadata["algorithm"].startswith("seditor"):
             raise ValueError(f"{checkpoint}: starting from a policy checkpoint needs a seditor "
                              f"checkpoint (critic warm-up), not {metadata['algorithm']!r}")
-        fixed = sorted(set(overrides) & set(FORK_FIXED_FIELDS))
-        if fixed:
-            raise ValueError(f"a run from {checkpoint} keeps its networks: cannot change "
-                             f"{', '.join(fixed)}")
+        refuse_fixed_fields(checkpoint, overrides)
         config = TrainConfig(**{**metadata["training_config"], **overrides})
         trainer = cls(metadata["task"], metadata["algorithm"], config, metadata["seed"],
                       run_dir, command)
+        expected = trainer.algorithm.policy_tensors()
+        check_tensor_shapes(checkpoint, tensors,
+                            {name: tensor.shape for name, tensor in expected.items()})
+        unexpected = sorted(set(tensors) - set(expected))
+        if unexpected:
+            raise CheckpointError(f"{checkpoint}: tensors no {metadata['algorithm']} network "
+                                  f"holds: {', '.join(unexpected)}")
         trainer.algorithm.load_policy_tensors(tensors)
         steps = int(metadata["steps"])
         trainer.counters = Counters(

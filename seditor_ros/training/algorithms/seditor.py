@@ -391,17 +391,8 @@ class SEditor(Algorithm):
                 for key, value in prefixed(prefix, module).items()}
 
     def load_policy_tensors(self, tensors: dict[str, torch.Tensor]) -> None:
-        """UM, SE and the gate from a policy checkpoint's tensors (policy_tensors' names);
-        ValueError naming every missing, unexpected or misshapen tensor."""
-        expected = {name: value.shape for name, value in self.policy_tensors().items()}
-        problems = [f"{name} missing" for name in sorted(set(expected) - set(tensors))]
-        problems += [f"{name} unexpected" for name in sorted(set(tensors) - set(expected))]
-        problems += [f"{name} has shape {tuple(tensors[name].shape)}, expected {tuple(shape)}"
-                     for name, shape in expected.items()
-                     if name in tensors and tensors[name].shape != shape]
-        if problems:
-            raise ValueError(f"the checkpoint does not fit {self.name}'s networks: "
-                             + "; ".join(problems))
+        """UM, SE and the gate from a policy checkpoint's tensors (policy_tensors' names,
+        checked by the caller: Trainer.from_policy)."""
         for prefix, module in self.policy_modules().items():
             module.load_state_dict({name.removeprefix(f"{prefix}."): value
                                     for name, value in tensors.items()
