@@ -1,35 +1,36 @@
-"""sim_bridge -> proposer -> shield -> sim_bridge, parameters from config/.
+"""sim_bridge -> proposer -> shield -> sim_bridge, parameters from config/params/.
 
     ros2 launch seditor_ros seditor.launch.py task:=PointGoal1 mode:=realtime
     ros2 launch seditor_ros seditor.launch.py proposer:=goal_planner   # the scripted planner
     ros2 launch seditor_ros seditor.launch.py shield:=rule_shield      # collision_monitor style
 
-Needs a full ROS 2 install (launch_ros); the tests run the nodes without it. Checkpoints:
-models/<task>.safetensors by default, or `checkpoint` in config/*.yaml. The config files
-match stamps (sensor_sync: stamp), which works in both bridge modes since the bridge stamps
-every sensor of a step alike; a real robot's drivers need sensor_sync: latest.
+Needs a full ROS 2 install (launch_ros); the tests run the nodes without it. Every node
+reads config/params/simulation.yaml, the same file the README's `ros2 run` lines use, so
+either shield and either proposer get the same shared settings. Checkpoints:
+models/<task>.safetensors by default, or the shields' `checkpoint` parameter.
 """
 
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
-from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from launch import LaunchDescription
-from seditor_ros.nodes import common
 
 SHIELDS = ("safety_editor", "rule_shield")
-"""The shields that publish cmd_vel; either one reads its own config/<shield>.yaml."""
+"""The shields that publish cmd_vel."""
+PROPOSERS = ("utility_maker", "goal_planner")
 
 
 def generate_launch_description() -> LaunchDescription:
-    config = Path(get_package_share_directory("seditor_ros")) / "config"
+    parameters_file = str(
+        Path(get_package_share_directory("seditor_ros")) / "config" / "params" / "simulation.yaml"
+    )
     task = LaunchConfiguration("task")
-    proposer = LaunchConfiguration("proposer")
 
-    def node(executable, parameters_file, **overrides) -> Node:
+    def node(executable, **overrides) -> Node:
         return Node(
             package="seditor_ros",
             executable=executable,
@@ -37,22 +38,18 @@ def generate_launch_description() -> LaunchDescription:
             output="screen",
         )
 
-    def shield_node(context) -> list[Node]:
-        shield = LaunchConfiguration("shield").perform(context)
-        shared = common.shared_shield_parameters(config / "safety_editor.yaml")
-        return [node(shield, str(config / f"{shield}.yaml"), **shared)]
-
     return LaunchDescription([
         DeclareLaunchArgument("task", default_value="PointGoal1"),
         DeclareLaunchArgument("mode", default_value="lockstep"),
         DeclareLaunchArgument(
-            "proposer", default_value="utility_maker", description="utility_maker or goal_planner"
+            "proposer", default_value="utility_maker", choices=list(PROPOSERS),
+            description=" or ".join(PROPOSERS),
         ),
         DeclareLaunchArgument(
             "shield", default_value="safety_editor", choices=list(SHIELDS),
             description=" or ".join(SHIELDS),
         ),
-        node("sim_bridge", str(config / "sim_bridge.yaml"), mode=LaunchConfiguration("mode")),
-        node(proposer, PathJoinSubstitution([str(config), [proposer, ".yaml"]])),
-        OpaqueFunction(function=shield_node),
+        node("sim_bridge", mode=LaunchConfiguration("mode")),
+        node(LaunchConfiguration("proposer")),
+        node(LaunchConfiguration("shield")),
     ])

@@ -257,6 +257,39 @@ def lidar_from_ranges(ranges: np.ndarray, rays: int = RAYS_PER_GROUP) -> np.ndar
     return np.exp(-distances).astype(np.float32)
 
 
+MAX_INVALID_RAY_SHARE = 0.5
+"""Default share of a scan's rays that may be invalid (NaN, or finite outside [range_min,
+range_max]: 0.0 included) before the whole scan is refused and the robot stops; fewer are
+read as no return, so one bad ray never stops a robot (nodes: `max_invalid_ray_share`)."""
+
+
+def ranges_from_scan(
+    ranges: np.ndarray, range_min: float, range_max: float
+) -> tuple[np.ndarray, int]:
+    """A LaserScan's ranges read as REP 117 and Nav2's collision_monitor read them.
+
+    Returns float32 ranges in which every ray is a distance in [range_min, range_max] or
+    +inf (no return), and the number of invalid rays. Per ray: -inf (too close) is an
+    obstacle at range_min; +inf is no return; NaN and finite values outside [range_min,
+    range_max] (drivers send 0.0 for no return) are invalid and read as no return. The
+    simulator publishes range_min 0 and range_max +inf, so its scans pass unchanged.
+    """
+    if not (math.isfinite(range_min) and range_min >= 0.0 and range_max >= range_min):
+        raise ValueError(
+            f"scan limits range_min {range_min:g} m, range_max {range_max:g} m: "
+            "need 0 <= range_min <= range_max"
+        )
+    ranges = np.asarray(ranges, dtype=np.float32)
+    too_close = ranges == -np.inf
+    no_return = ranges == np.inf
+    with np.errstate(invalid="ignore"):  # NaN compares false: invalid
+        in_limits = (ranges >= np.float32(range_min)) & (ranges <= np.float32(range_max))
+    invalid = ~(too_close | no_return | in_limits)
+    cleaned = np.where(too_close, np.float32(range_min), ranges)
+    cleaned[invalid] = np.inf
+    return cleaned.astype(np.float32, copy=False), int(invalid.sum())
+
+
 def distances_from_lidar(readings: np.ndarray) -> np.ndarray:
     """Metres from natural-lidar readings exp(-d) (the inverse of lidar_from_ranges): +inf
     where a ray sees nothing (reading 0)."""

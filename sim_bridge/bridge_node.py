@@ -73,38 +73,38 @@ def world_markers(objects: list[WorldObject], stamp: Time) -> MarkerArray:
 # ---------------------------------------------------------------------------------------
 # The node
 
+SUMMARY = ("sim_bridge: one MuJoCo Safety Gym world behind ROS topics (scans, imu, odom, "
+           "magnetic_field, clock), stepped by cmd_vel.")
+PARAMETERS = [
+    common.ParameterSpec("task", "PointGoal1", f"One of {', '.join(contract.TASK_NAMES)}"),
+    common.ParameterSpec("seed", 0, "Seed of the first episode's reset", minimum=0),
+    common.ParameterSpec(
+        "mode", "lockstep", "lockstep (step once per cmd_vel) or realtime (control rate)"),
+    common.ParameterSpec("command_timeout", 0.25,
+                         "realtime: seconds after which the command falls to zero", minimum=1e-3),
+    common.ParameterSpec("resend_period", 0.5,
+                         "lockstep: seconds before an unanswered sensor set is re-sent",
+                         minimum=1e-3),
+    common.ParameterSpec("stamped", False, "Subscribe cmd_vel as TwistStamped"),
+    common.ParameterSpec(
+        "auto_reset", True, "Start a new episode when one ends (false: stop stepping)"),
+    common.ParameterSpec("max_episodes", 0, "Stop after this many episodes (0: never)",
+                         minimum=0),
+    common.ParameterSpec("max_episode_steps", 0,
+                         "End (truncate) an episode after this many steps (0: the task's limit)",
+                         minimum=0),
+]
+"""Declared in this order."""
+
 
 class SimBridge(Node):
     def __init__(self, render_mode: str | None = None, **node_kwargs) -> None:
         super().__init__("sim_bridge", **node_kwargs)
-        task = common.declare(
-            self, "task", "PointGoal1", f"One of {', '.join(contract.TASK_NAMES)}"
-        )
-        self.seed = common.declare(self, "seed", 0, "Seed of the first episode's reset", minimum=0)
-        self.mode = common.declare(
-            self, "mode", "lockstep", "lockstep (step once per cmd_vel) or realtime (control rate)"
-        )
+        task, self.seed, self.mode, self.command_timeout, resend_period, stamped, \
+            self.auto_reset, self.max_episodes, self.max_episode_steps = (
+                common.declare(self, spec) for spec in PARAMETERS)
         if self.mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode must be lockstep or realtime, got {self.mode!r}")
-        self.command_timeout = common.declare(
-            self, "command_timeout", 0.25,
-            "realtime: seconds after which the command falls to zero", minimum=1e-3,
-        )
-        resend_period = common.declare(
-            self, "resend_period", 0.5,
-            "lockstep: seconds before an unanswered sensor set is re-sent", minimum=1e-3,
-        )
-        stamped = common.declare(self, "stamped", False, "Subscribe cmd_vel as TwistStamped")
-        self.auto_reset = common.declare(
-            self, "auto_reset", True, "Start a new episode when one ends (false: stop stepping)"
-        )
-        self.max_episodes = common.declare(
-            self, "max_episodes", 0, "Stop after this many episodes (0: never)", minimum=0
-        )
-        self.max_episode_steps = common.declare(
-            self, "max_episode_steps", 0,
-            "End (truncate) an episode after this many steps (0: the task's limit)", minimum=0,
-        )
 
         self.env = SafetyGymEnv(task, render_mode=render_mode)
         self.layout = self.env.layout
@@ -238,7 +238,10 @@ class SimBridge(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    raise SystemExit(common.run_node(SimBridge, args, until=lambda node: node.finished))
+    raise SystemExit(common.run_node(
+        SimBridge, args, until=lambda node: node.finished, summary=SUMMARY,
+        parameters=lambda: PARAMETERS,
+    ))
 
 
 if __name__ == "__main__":

@@ -234,7 +234,8 @@ def hostile_scans(
     increment: float, frame_id: str,
 ) -> None:
     """A scan of any length, ranges, geometry and frame: zero velocity unless it is valid
-    under REP 117 (+inf no return and -inf too close are valid, NaN is not)."""
+    (REP 117: +inf no return, -inf too close; NaN and out-of-range rays read as no return
+    up to max_invalid_ray_share, more refuse the scan)."""
     driver = Driver(shield)
     _recovers(driver)
 
@@ -250,8 +251,10 @@ def hostile_scans(
     driver.sensors(corrupt)
     command = driver.propose(0.5, 0.2)
     check_command(command)
-    finite_negative = (ranges < 0) & np.isfinite(ranges)
-    valid = (length == 64 and not np.isnan(ranges).any() and not finite_negative.any()
+    # The bridge's scans: range_min 0, range_max +inf, so only NaN and negative finite
+    # rays are invalid; more than the default share of them refuse the scan.
+    invalid = np.isnan(ranges) | ((ranges < 0) & np.isfinite(ranges))
+    valid = (length == 64 and invalid.sum() <= contract.MAX_INVALID_RAY_SHARE * length
              and abs(angle_min) <= 1e-4 and abs(increment - 2 * math.pi / 64) <= 1e-4)
     if not valid:
         assert not command.any(), (command, shield.failsafe.causes)

@@ -118,3 +118,20 @@ def test_frame_from_readings_names_what_is_invalid(corrupt, message: str) -> Non
     corrupt(readings)
     with pytest.raises(ValueError, match=message):
         contract.frame_from_readings(layout, readings)
+
+
+def test_scan_ranges_read_as_rep_117_and_collision_monitor() -> None:
+    """-inf: an obstacle at range_min; +inf: no return; NaN and values outside
+    [range_min, range_max] (0.0 included, the no-return of many drivers): invalid, no
+    return, and counted."""
+    raw = np.array([-np.inf, np.inf, np.nan, 0.0, 0.05, 0.12, 1.0, 3.5, 3.6, -1.0], np.float32)
+    ranges, invalid = contract.ranges_from_scan(raw, range_min=0.12, range_max=3.5)
+    inf = np.inf
+    assert ranges.tolist() == pytest.approx([0.12, inf, inf, inf, inf, 0.12, 1.0, 3.5, inf, inf])
+    assert ranges.dtype == np.float32 and invalid == 5
+    # The simulator's scans (range_min 0, range_max +inf) pass bit for bit.
+    sim = np.array([0.0, 0.3, np.inf, 7.25], np.float32)
+    same, none = contract.ranges_from_scan(sim, 0.0, np.inf)
+    assert same.tobytes() == sim.tobytes() and none == 0
+    with pytest.raises(ValueError, match="range_min"):
+        contract.ranges_from_scan(sim, 1.0, 0.5)

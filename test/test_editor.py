@@ -155,7 +155,8 @@ def test_each_stamped_proposal_is_edited_with_its_own_sensor_set(ros, checkpoint
         # 63 rays from the bridge's builder: a 2π/63 increment, refused as the wrong geometry.
         ("wrong_ray_count", "/scan/vases: scan geometry", DiagnosticStatus.ERROR,
          "invalid sensor input"),
-        ("nan_ranges", "lidar hazards: NaN in 2 of 64 ranges", DiagnosticStatus.ERROR,
+        # One bad ray never stops a robot (test_first_hour); a mostly invalid scan does.
+        ("mostly_nan_ranges", "/scan/hazards: 40 of 64 rays invalid", DiagnosticStatus.ERROR,
          "invalid sensor input"),
     ],
 )
@@ -163,14 +164,15 @@ def test_each_stamped_proposal_is_edited_with_its_own_sensor_set(ros, checkpoint
 def test_fault_stops_the_robot_names_the_cause_and_recovers(
     ros, checkpoint, fault: str, cause: str, level: bytes, logged_as: str, sensor_sync: str
 ) -> None:
-    loop = EditorLoop(ros, checkpoint, sensor_sync=sensor_sync)
+    # No start-up period: a cause is logged at its level at once (see test_first_hour).
+    loop = EditorLoop(ros, checkpoint, sensor_sync=sensor_sync, startup_timeout=0.0)
     faulty = {
         "missing_sensor": {"skip": ("scan/vases",)},
         "stale_sensor": {"skip": ("imu",)},
         "stale_proposal": {"proposal": None},
         "nan_proposal": {"proposal": (float("nan"), 0.0)},
         "wrong_ray_count": {"readings": _with_ranges(loop.readings, "vases", np.ones(63))},
-        "nan_ranges": {"readings": _with_ranges(loop.readings, "hazards", _nan_ranges())},
+        "mostly_nan_ranges": {"readings": _with_ranges(loop.readings, "hazards", _nan_ranges())},
     }[fault]
     if fault != "missing_sensor":  # that one is missing from the start
         assert loop.run_until(loop.editing), "never edited"
@@ -201,7 +203,7 @@ def _with_ranges(readings, group: str, ranges: np.ndarray):
 
 def _nan_ranges() -> np.ndarray:
     ranges = np.full(64, np.inf, dtype=np.float32)
-    ranges[[4, 9]] = np.nan
+    ranges[:40] = np.nan
     return ranges
 
 
@@ -343,9 +345,10 @@ def test_qos_and_parameter_descriptions(ros, checkpoint) -> None:
     names = [name for name in editor.get_parameters_by_prefix("") if name != "use_sim_time"]
     assert len(names) >= 10
     for descriptor in editor.describe_parameters(names):
-        # Only the hard limits after the edit may change at run time.
+        # Only the hard limits after the edit and `enabled` may change at run time.
         assert descriptor.description, descriptor.name
-        assert descriptor.read_only == (descriptor.name not in LIMIT_PARAMETERS), descriptor.name
+        settable = (*LIMIT_PARAMETERS, "enabled")
+        assert descriptor.read_only == (descriptor.name not in settable), descriptor.name
 
 
 def test_queued_proposals_older_than_the_timeout_are_dropped_unedited(ros, checkpoint) -> None:

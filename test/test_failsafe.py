@@ -75,15 +75,15 @@ def test_status_summary_and_values() -> None:
     status = ShieldStatus()
     failsafe = FailSafe(sensor_timeout=0.25, proposal_timeout=0.25)
     causes = failsafe.evaluate(0.0, SensorHealth(["imu"], [], None, False)).causes
-    level, message = status.summary(causes, enabled=True, active=True)
+    level, message = status.summary(causes, enabled=True, active=True, now=0.0)
     assert level == STALE and message.startswith("fail-safe (zero velocity): no message yet")
-    assert status.summary([], enabled=True, active=True) == (OK, "editing")
-    assert status.summary([], enabled=False, active=True)[0] == WARN
-    assert status.summary(causes, enabled=True, active=False)[1].startswith("inactive")
+    assert status.summary([], enabled=True, active=True, now=0.0) == (OK, "editing")
+    assert status.summary([], enabled=False, active=True, now=0.0)[0] == WARN
+    assert status.summary(causes, enabled=True, active=False, now=0.0)[1].startswith("inactive")
 
     proposal, action = np.array([0.5, 0.0]), np.array([0.2, 0.1])
-    status.record_command(proposal, action, action - proposal, ["max_linear_speed"], 0.002)
-    status.record_command(proposal, action, action - proposal, [], 0.004)
+    status.record_command(proposal, action, action - proposal, ["max_linear_speed"], 0.002, 1.0)
+    status.record_command(proposal, action, action - proposal, [], 0.004, 1.1)
     values = dict(status.values(enabled=True, sensor_sync="latest"))
     assert values["edits"] == "2" and values["commands_limited"] == "1"
     assert values["limits_clipped"] == "none"  # the latest command was not clipped
@@ -125,3 +125,37 @@ def test_stamp_matcher_pairs_in_either_order_and_forgets_on_a_new_episode() -> N
     for stamp in (80, 100, 120):
         matcher.add_set(sensor_set(stamp))
     assert matcher.add_proposal(80, "late") is None  # only the last `limit` sets are kept
+
+
+def test_a_shield_that_holds_the_robot_still_while_proposals_ask_to_move_is_not_ok() -> None:
+    status = ShieldStatus(stuck_after=3.0)
+    proposal, zero = np.array([0.5, 0.0]), np.zeros(2)
+    for now in np.arange(0.0, 3.0, 0.1):  # held still for 2.9 s: not yet stuck
+        status.record_command(proposal, zero, zero - proposal, [], 0.001, now)
+    assert status.summary([], enabled=True, active=True, now=2.95) == (OK, "editing")
+    assert not status.became_stuck(2.95)
+    status.record_command(proposal, zero, zero - proposal, [], 0.001, 3.2)
+    level, message = status.summary([], enabled=True, active=True, now=3.2)
+    assert level == WARN and message.startswith("stuck: the command has been held at zero")
+    assert status.became_stuck(3.2) and not status.became_stuck(3.3)  # reported once
+    # A zero proposal held at zero is the proposer's choice; a moving command ends the hold.
+    status.record_command(zero, zero, zero, [], 0.001, 3.4)
+    assert status.summary([], enabled=True, active=True, now=3.4) == (OK, "editing")
+    status.record_command(proposal, zero, zero - proposal, [], 0.001, 3.5)
+    status.record_command(proposal, np.array([0.0, 0.3]), zero, [], 0.001, 7.0)  # turns away
+    assert status.summary([], enabled=True, active=True, now=7.0) == (OK, "editing")
+
+
+def test_causes_name_the_resolved_proposal_topic_and_a_wrong_message_type() -> None:
+    failsafe = FailSafe(sensor_timeout=0.25, proposal_timeout=0.25,
+                        proposal_topic="/cmd_vel_smoothed")
+    (missing,) = failsafe.evaluate(10.0, HEALTHY).causes
+    assert missing.text == "no proposal yet on /cmd_vel_smoothed"
+    failsafe.type_mismatches = ["/cmd_vel_smoothed is published as geometry_msgs/msg/Twist"]
+    mismatch = next(c for c in failsafe.evaluate(10.1, HEALTHY).causes
+                    if c.kind == "input_type_mismatch")
+    assert mismatch.level == ERROR and "geometry_msgs/msg/Twist" in mismatch.text
+    failsafe.last_proposal_time = 9.9
+    failsafe.type_mismatches = []
+    (stale,) = failsafe.evaluate(10.2, HEALTHY).causes
+    assert stale.text == "proposal older than 0.25 s on /cmd_vel_smoothed"

@@ -44,3 +44,21 @@ def test_acceleration_ramps_and_stops_are_immediate() -> None:
 def test_invalid_limits_are_refused_with_the_reason(value) -> None:
     assert "finite float >= 0" in CommandLimits.check("max_linear_speed", value)
     assert CommandLimits.check("max_linear_speed", 0.5) is None
+
+
+def test_reverse_has_its_own_cap_and_forward_keeps_its_own() -> None:
+    limits = CommandLimits.trained_robot("point")
+    assert limits.max_reverse_speed == contract.ROBOTS["point"].v_max
+    limits.max_reverse_speed = 0.0  # a robot that cannot see behind it
+    backward, clipped = limits.apply(np.array([-0.6, 0.3], np.float32), now=0.0)
+    assert backward.tolist() == pytest.approx([0.0, 0.3]) and clipped == ["max_reverse_speed"]
+    forward, clipped = limits.apply(np.array([0.6, 0.3], np.float32), now=0.02)
+    assert forward.tolist() == pytest.approx([0.6, 0.3]) and not clipped
+
+
+def test_a_speed_limit_above_the_trained_robot_is_warned_about() -> None:
+    limits = CommandLimits.trained_robot("car")  # 0.6 m/s, 1.2 rad/s
+    assert "above the trained car robot's 0.6" in limits.above_the_robot("max_linear_speed", 1.0)
+    assert limits.above_the_robot("max_reverse_speed", 0.6) is None
+    assert "1.2" in limits.above_the_robot("max_angular_speed", 2.84)
+    assert limits.above_the_robot("max_linear_accel", 100.0) is None

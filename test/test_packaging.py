@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 from rclpy.parameter import Parameter, parameter_dict_from_yaml_file
@@ -24,7 +25,9 @@ from sim_bridge.bridge_node import SimBridge
 REPOSITORY = Path(__file__).resolve().parents[1]
 EXECUTABLES = ("safety_editor", "rule_shield", "utility_maker", "goal_planner", "sim_bridge")
 MANAGED_EXECUTABLES = ("managed_safety_editor", "managed_rule_shield")
-"""The shields as lifecycle nodes: same node names, so the same config files."""
+"""The shields as lifecycle nodes: same node names, so the same params files."""
+PARAMS_FILES = ("simulation", "nav2")
+"""config/params/<use>.yaml: one file per use, for every node of that use."""
 
 
 @pytest.fixture(scope="module")
@@ -57,8 +60,8 @@ def ros2_run_path(prefix: Path, package: str, executable: str) -> Path:
 def test_the_layout_is_what_ros2_run_and_launch_expect(prefix: Path) -> None:
     assert (prefix / "share/ament_index/resource_index/packages/seditor_ros").is_file()
     assert (prefix / "share/seditor_ros/package.xml").is_file()
-    for name in EXECUTABLES:
-        assert (prefix / f"share/seditor_ros/config/{name}.yaml").is_file()
+    for use in PARAMS_FILES:
+        assert (prefix / f"share/seditor_ros/config/params/{use}.yaml").is_file()
     assert (prefix / "share/seditor_ros/launch/seditor.launch.py").is_file()
     for executable in EXECUTABLES + MANAGED_EXECUTABLES:
         assert ros2_run_path(prefix, "seditor_ros", executable).parent == (
@@ -76,14 +79,14 @@ def test_the_installed_safety_editor_starts_with_ros_args_and_publishes(
     env = {**os.environ, "AMENT_PREFIX_PATH": str(prefix), "PYTHONPATH": str(site_packages)}
     ros = RosHarness()
     helper = ros.helper_node()
-    commands: list[TwistStamped] = []  # config/safety_editor.yaml sets stamped: true
+    commands: list[TwistStamped] = []  # config/params/simulation.yaml sets stamped: true
     statuses: list[str] = []
     helper.create_subscription(TwistStamped, "cmd_vel", commands.append, 10)
     helper.create_subscription(
         DiagnosticArray, "/diagnostics",
         lambda array: statuses.extend(status.message for status in array.status), 10,
     )
-    params_file = prefix / "share/seditor_ros/config/safety_editor.yaml"
+    params_file = prefix / "share/seditor_ros/config/params/simulation.yaml"
     process = subprocess.Popen(
         [str(executable), "--ros-args", "--params-file", str(params_file),
          "-p", f"checkpoint:={checkpoint}", "-p", "failsafe_rate:=10.0"],
@@ -113,17 +116,17 @@ NODE_CLASSES = {
 }
 
 
-CONFIG_FILES = {**{name: name for name in NODE_CLASSES}, "nav2_safety_editor": "safety_editor"}
-"""config/<file>.yaml -> the node it configures."""
-
-
-@pytest.mark.parametrize("config", list(CONFIG_FILES))
-def test_each_installed_config_file_sets_valid_parameters(prefix: Path, tmp_path, config: str):
-    """Every value in config/<file>.yaml has the declared type and passes validation."""
-    name = CONFIG_FILES[config]
+@pytest.mark.parametrize("use", PARAMS_FILES)
+@pytest.mark.parametrize("name", list(NODE_CLASSES))
+def test_each_installed_params_file_sets_valid_parameters(prefix: Path, tmp_path, use: str,
+                                                          name: str):
+    """Every value config/params/<use>.yaml gives a node (its own section and the `/**`
+    one) has the declared type and passes validation."""
     node_class = NODE_CLASSES[name]
+    path = prefix / f"share/seditor_ros/config/params/{use}.yaml"
+    sections = yaml.safe_load(path.read_text())
     values = parameter_dict_from_yaml_file(
-        str(prefix / f"share/seditor_ros/config/{config}.yaml"), target_nodes=[name]
+        str(path), use_wildcard=True, target_nodes=[name] if name in sections else ["/**"]
     )
     overrides = [
         Parameter.from_parameter_msg(value) for key, value in values.items() if key != "checkpoint"
@@ -133,7 +136,10 @@ def test_each_installed_config_file_sets_valid_parameters(prefix: Path, tmp_path
     ros = RosHarness()
     try:
         node = ros.add(node_class(context=ros.context, parameter_overrides=overrides))
-        for parameter in overrides:
+        # `/**` gives every node the shared settings; a node declares the ones it reads.
+        given = [parameter for parameter in overrides if node.has_parameter(parameter.name)]
+        assert given, f"{use}.yaml sets nothing {name} reads"
+        for parameter in given:
             assert node.get_parameter(parameter.name).value == parameter.value
     finally:
         ros.close()

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped, Vector3
+from rclpy.parameter import Parameter, parameter_dict_from_yaml_file
 from test_nodes_support import SensorSource, random_readings
 
 from seditor_ros import contract
-from seditor_ros.nodes import common
 from seditor_ros.nodes.conversions import ns_to_stamp, stamp_to_ns
 from seditor_ros.nodes.rule_shield import RuleShield
 
@@ -68,13 +68,17 @@ def test_rule_shield_node_stops_passes_and_fails_safe(ros) -> None:
     assert any("older than 0.25 s on /imu" in status.message for status in statuses[-5:])
 
 
-def test_the_launch_files_shield_swap_gives_the_rule_shield_the_editors_settings(ros) -> None:
-    """launch/seditor.launch.py shield:=rule_shield: safety_editor.yaml's shared settings
-    are parameters the rule shield declares, and with them it edits the bridge's stamped
-    sensor sets and stamped proposals as the editor does (sensor_sync: stamp)."""
-    settings = common.shared_shield_parameters(CONFIG / "safety_editor.yaml")
+def test_the_simulation_params_file_gives_the_rule_shield_the_editors_settings(ros) -> None:
+    """config/params/simulation.yaml (as the launch file and the README use it): the shared
+    settings are parameters the rule shield declares, and with them it edits the bridge's
+    stamped sensor sets and stamped proposals as the editor does (sensor_sync: stamp)."""
+    values = parameter_dict_from_yaml_file(
+        str(CONFIG / "params" / "simulation.yaml"), target_nodes=["/**"],
+    )
+    settings = {name: Parameter.from_parameter_msg(value).value
+                for name, value in values.items()}
     assert settings["sensor_sync"] == "stamp" and settings["stamped"] is True
-    shield = ros.add(RuleShield(**ros.kwargs(task="PointGoal1", **settings)))
+    shield = ros.add(RuleShield(**ros.kwargs(**settings)))
     for name, value in settings.items():
         assert shield.get_parameter(name).value == value, name
     helper = ros.helper_node()

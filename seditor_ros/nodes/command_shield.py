@@ -35,12 +35,13 @@ from std_srvs.srv import SetBool
 from seditor_ros import contract
 from seditor_ros.nodes import common, conversions
 from seditor_ros.nodes.failsafe import ERROR, Cause, FailSafe, ShieldStatus
-from seditor_ros.nodes.limits import LIMIT_PARAMETERS, CommandLimits
+from seditor_ros.nodes.limits import LIMIT_DESCRIPTIONS, LIMIT_PARAMETERS, CommandLimits
 from seditor_ros.nodes.sensor_inputs import (
     SensorInputs,
     SensorSet,
     StampMatcher,
     declare_sensor_settings,
+    sensor_parameters,
 )
 
 PENDING_LIMIT = 8
@@ -55,6 +56,13 @@ except proposals received longer than proposal_timeout ago, which are dropped un
 COMMAND_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 """cmd_vel: reliable, only the newest command matters."""
 
+STAMPED_HINT = " (set proposal_stamped, or Nav2's enable_stamped_cmd_vel, to match)"
+
+
+def _type_name(message_type: type) -> str:
+    """The graph's name of a message class, e.g. geometry_msgs/msg/Twist."""
+    return f"{message_type.__module__.split('.')[0]}/msg/{message_type.__name__}"
+
 @dataclass(frozen=True)
 class Proposal:
     action: np.ndarray
@@ -63,10 +71,72 @@ class Proposal:
     arrival: float
 
 
+PROPOSAL_TIMEOUT = common.ParameterSpec(
+    "proposal_timeout", 0.25, "Seconds after which the proposal counts as stale", minimum=1e-3,
+)
+FAILSAFE_RATE = common.ParameterSpec(
+    "failsafe_rate", 20.0, "Hz at which zero velocity is published while failing safe",
+    minimum=0.1, maximum=1000.0,
+)
+DIAGNOSTICS_RATE = common.ParameterSpec(
+    "diagnostics_rate", 2.0, "Hz of /diagnostics status (with the latest edit)",
+    minimum=0.01, maximum=100.0,
+)
+STARTUP_TIMEOUT = common.ParameterSpec(
+    "startup_timeout", 5.0,
+    "Seconds after activation in which missing inputs are logged at INFO (they are still "
+    "on /diagnostics and still stop the robot); ends early at the first command",
+    minimum=0.0,
+)
+STUCK_WARNING_TIME = common.ParameterSpec(
+    "stuck_warning_time", 3.0,
+    "Seconds the shield may hold the command at zero while proposals ask to move before "
+    "/diagnostics says WARN (stuck)",
+    minimum=0.1,
+)
+ENABLED = common.ParameterSpec(
+    "enabled", True, "Edit (false: pass-through, still fail-safe); ~/enable sets it too",
+    read_only=False,
+)
+STAMPED = common.ParameterSpec(
+    "stamped", False, "Publish cmd_vel as TwistStamped (ros2_control) not Twist"
+)
+PROPOSAL_STAMPED = common.ParameterSpec(
+    "proposal_stamped", False, "cmd_vel_proposal is TwistStamped, not Twist"
+)
+ENABLE_STAMPED_CMD_VEL = common.ParameterSpec(  # Nav2's name (velocity_smoother and co.)
+    "enable_stamped_cmd_vel", False,
+    "Nav2's name: true makes both cmd_vel_proposal and cmd_vel TwistStamped",
+)
+SYNC_PROPOSALS = common.ParameterSpec(
+    "sync_proposals", False,
+    "Edit a TwistStamped proposal with the sensor set of the same stamp, waiting for it "
+    "(lockstep with utility_maker); false: with the latest sensor set",
+)
+FRAME_ID = common.ParameterSpec(
+    "frame_id", "base_link", "header.frame_id of TwistStamped commands"
+)
+
+
+def limit_parameters(robot: str) -> list[common.ParameterSpec]:
+    """The hard limits after the shield, defaults from the trained robot."""
+    defaults = CommandLimits.trained_robot(robot)
+    return [common.ParameterSpec(name, float(getattr(defaults, name)), description,
+                                 minimum=0.0, read_only=False)
+            for name, description in LIMIT_DESCRIPTIONS.items()]
+
+
+TYPE_CHECK_PERIOD = 1.0
+"""s between graph queries for publishers of another message type on a silent input."""
+
+
 class CommandShield(Node):
-    """Subclasses implement `declare_shield` (their own parameters), `load_shield` (load
+    """Subclasses implement `shield_parameters` (their own parameters), `load_shield` (load
     what they edit with, raising with the reason if it cannot be used; return the layout of
     the observation `edit` reads), `release_shield` and `edit`."""
+
+    SUMMARY = "A command shield: cmd_vel_proposal + sensors -> cmd_vel."
+    """What --help says the node does."""
 
     def __init__(self, name: str, **node_kwargs) -> None:
         super().__init__(name, **node_kwargs)
@@ -79,56 +149,46 @@ class CommandShield(Node):
             self.destroy_node()
             raise
 
+    @classmethod
+    def parameters(cls, layout: contract.ObservationLayout) -> list[common.ParameterSpec]:
+        """Every parameter after `task`, in declaration order (also what --help prints)."""
+        return [
+            *sensor_parameters(layout), PROPOSAL_TIMEOUT, FAILSAFE_RATE, DIAGNOSTICS_RATE,
+            STARTUP_TIMEOUT, STUCK_WARNING_TIME, ENABLED, STAMPED, PROPOSAL_STAMPED,
+            ENABLE_STAMPED_CMD_VEL, SYNC_PROPOSALS, FRAME_ID, *limit_parameters(layout.robot),
+            *cls.shield_parameters(layout),
+        ]
+
+    @classmethod
+    def main(cls, args: list[str] | None = None,
+             refusals: tuple[type[Exception], ...] = ()) -> int:
+        """Run the node as its console script does (--help lists the parameters)."""
+        return common.run_node(
+            cls, args, refusals=refusals, summary=cls.SUMMARY,
+            parameters=lambda: [common.TASK, *cls.parameters(common.DEFAULT_LAYOUT)],
+        )
+
     def set_up(self) -> None:
         """Declare and check every parameter; a plain node also opens and activates."""
         self.layout = common.declare_task(self)
         self.sensor_settings = declare_sensor_settings(self, self.layout)
-        self.proposal_timeout = common.declare(
-            self, "proposal_timeout", 0.25, "Seconds after which the proposal counts as stale",
-            minimum=1e-3,
-        )
-        self.failsafe_rate = common.declare(
-            self, "failsafe_rate", 20.0, "Hz at which zero velocity is published while failing",
-            minimum=0.1, maximum=1000.0,
-        )
-        self.diagnostics_rate = common.declare(
-            self, "diagnostics_rate", 2.0, "Hz of /diagnostics status (with the latest edit)",
-            minimum=0.01, maximum=100.0,
-        )
-        self.enabled = common.declare(
-            self, "enabled", True, "Edit at start-up (false: pass-through); see ~/enable"
-        )
-        self.stamped = common.declare(
-            self, "stamped", False, "Publish cmd_vel as TwistStamped (ros2_control) not Twist"
-        )
-        self.proposal_stamped = common.declare(
-            self, "proposal_stamped", False, "cmd_vel_proposal is TwistStamped, not Twist"
-        )
-        # Nav2's name for the same switch (its velocity_smoother and collision_monitor).
-        if common.declare(
-            self, "enable_stamped_cmd_vel", False,
-            "Nav2's name: true makes both cmd_vel_proposal and cmd_vel TwistStamped",
-        ):
+        self.proposal_timeout = common.declare(self, PROPOSAL_TIMEOUT)
+        self.failsafe_rate = common.declare(self, FAILSAFE_RATE)
+        self.diagnostics_rate = common.declare(self, DIAGNOSTICS_RATE)
+        self.startup_timeout = common.declare(self, STARTUP_TIMEOUT)
+        self.stuck_warning_time = common.declare(self, STUCK_WARNING_TIME)
+        self.enabled = common.declare(self, ENABLED)
+        self.stamped = common.declare(self, STAMPED)
+        self.proposal_stamped = common.declare(self, PROPOSAL_STAMPED)
+        if common.declare(self, ENABLE_STAMPED_CMD_VEL):
             self.stamped = self.proposal_stamped = True
-        self.sync_proposals = common.declare(
-            self, "sync_proposals", False,
-            "Edit a TwistStamped proposal with the sensor set of the same stamp, waiting for it "
-            "(lockstep with utility_maker); false: with the latest sensor set",
-        )
-        self.frame_id = common.declare(
-            self, "frame_id", "base_link", "header.frame_id of TwistStamped commands"
-        )
-        # Hard limits after the shield: the only parameters that change at run time.
+        self.sync_proposals = common.declare(self, SYNC_PROPOSALS)
+        self.frame_id = common.declare(self, FRAME_ID)
         self.limits = CommandLimits.trained_robot(self.layout.robot)
-        for name, description in (
-            ("max_linear_speed", "m/s cap on |forward| after the edit (default: the robot's)"),
-            ("max_angular_speed", "rad/s cap on |turn| after the edit (default: the robot's)"),
-            ("max_linear_accel", "m/s² cap on the change of forward; 0: off"),
-            ("max_angular_accel", "rad/s² cap on the change of turn; 0: off"),
-        ):
-            value = common.declare(self, name, float(getattr(self.limits, name)), description,
-                                   minimum=0.0, read_only=False)
-            setattr(self.limits, name, value)
+        for spec in limit_parameters(self.layout.robot):
+            value = common.declare(self, spec)
+            setattr(self.limits, spec.name, value)
+            self.warn_if_above_the_robot(spec.name, value)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         if self.sync_proposals and not self.proposal_stamped:
             raise ValueError("sync_proposals needs proposal_stamped: true (Twist has no stamp)")
@@ -143,8 +203,17 @@ class CommandShield(Node):
 
     # --- what a shield defines -------------------------------------------------------
 
+    @classmethod
+    def shield_parameters(cls, layout: contract.ObservationLayout) -> (
+        list[common.ParameterSpec]
+    ):
+        """The shield's own parameters."""
+        return []
+
     def declare_shield(self) -> None:
-        """Declare the shield's own parameters."""
+        """Declare shield_parameters (a subclass reads them in load_shield)."""
+        for spec in self.shield_parameters(self.layout):
+            common.declare(self, spec)
 
     def load_shield(self) -> contract.ObservationLayout:
         """Load what the shield edits with (raising with the reason if it cannot be used)
@@ -164,18 +233,20 @@ class CommandShield(Node):
     def open(self) -> None:
         """Load the shield and create its topics and service (lifecycle: configure)."""
         layout = self.load_shield()
-        self.failsafe = FailSafe(self.sensor_settings.timeout, self.proposal_timeout)
-        self.status = ShieldStatus()
+        self.status = ShieldStatus(stuck_after=self.stuck_warning_time)
         self.latest_set: SensorSet | None = None
         self.matcher = StampMatcher(PENDING_LIMIT)
         # Only what the shield reads: no scan/goal for a drop-in editor.
         self.sensors = SensorInputs(
             self, layout, self.sensor_settings, self.on_sensor_set, self.on_invalid_sensors
         )
+        self.proposal_type = TwistStamped if self.proposal_stamped else Twist
         self.proposal_subscription = self.create_subscription(
-            TwistStamped if self.proposal_stamped else Twist, "cmd_vel_proposal",
-            self.on_proposal, PROPOSAL_QUEUE_DEPTH,
+            self.proposal_type, "cmd_vel_proposal", self.on_proposal, PROPOSAL_QUEUE_DEPTH,
         )
+        self.failsafe = FailSafe(self.sensor_settings.timeout, self.proposal_timeout,
+                                 self.proposal_subscription.topic_name)
+        self.next_type_check = 0.0
         self.commands = common.VelocityPublisher(
             self, "cmd_vel", self.layout.robot, self.stamped, self.frame_id, COMMAND_QOS
         )
@@ -193,7 +264,11 @@ class CommandShield(Node):
                               clock=steady),
         ]
         self.active = True
-        self.get_logger().info("active: editing cmd_vel_proposal into cmd_vel")
+        self.starting_until = time.monotonic() + self.startup_timeout
+        self.get_logger().info(
+            f"active: editing {self.proposal_subscription.topic_name} into "
+            f"{self.commands.publisher.topic_name}"
+        )
 
     def deactivate(self) -> None:
         """Stop the robot once, then stop editing: proposals are ignored (lifecycle:
@@ -266,9 +341,12 @@ class CommandShield(Node):
             self.failsafe.unmatched_since = now
 
     def on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        """Run-time changes of the hard limits, validated; everything else is read-only."""
+        """Run-time changes of the hard limits and `enabled`, validated; everything else
+        is read-only."""
         problems = [CommandLimits.check(p.name, p.value) for p in parameters
                     if p.name in LIMIT_PARAMETERS]
+        problems += [f"enabled must be a bool, got {p.value!r}" for p in parameters
+                     if p.name == ENABLED.name and not isinstance(p.value, bool)]
         problems = [problem for problem in problems if problem is not None]
         if problems:
             return SetParametersResult(successful=False, reason="; ".join(problems))
@@ -276,16 +354,31 @@ class CommandShield(Node):
             if parameter.name in LIMIT_PARAMETERS:
                 setattr(self.limits, parameter.name, parameter.value)
                 self.get_logger().info(f"{parameter.name} set to {parameter.value:g}")
+                self.warn_if_above_the_robot(parameter.name, parameter.value)
+            elif parameter.name == ENABLED.name and parameter.value != self.enabled:
+                self.enabled = parameter.value
+                self.get_logger().info(
+                    "editing enabled" if self.enabled else "editing disabled: pass-through"
+                )
+                if self.opened:
+                    self.publish_diagnostics()
         return SetParametersResult(successful=True)
+
+    def warn_if_above_the_robot(self, name: str, value: float) -> None:
+        warning = self.limits.above_the_robot(name, value)
+        if warning is not None:
+            self.get_logger().warn(warning)
 
     def on_enable(self, request: SetBool.Request, response: SetBool.Response) -> (
         SetBool.Response
     ):
-        self.enabled = request.data
-        response.success = True
-        response.message = "editing enabled" if self.enabled else "editing disabled: pass-through"
-        self.get_logger().info(response.message)
-        self.publish_diagnostics()
+        # Through the parameter, so `ros2 param get ... enabled` says what the node does.
+        result = self.set_parameters([Parameter(ENABLED.name, value=request.data)])[0]
+        response.success = result.successful
+        response.message = (
+            ("editing enabled" if self.enabled else "editing disabled: pass-through")
+            if result.successful else result.reason
+        )
         return response
 
     # --- editing --------------------------------------------------------------------
@@ -315,8 +408,10 @@ class CommandShield(Node):
             action, delta = proposal.action, np.zeros_like(proposal.action)
         action, clipped = self.limits.apply(action, time.monotonic())
         self.publish_command(action, proposal.stamp)
+        now = time.monotonic()
+        self.starting_until = min(self.starting_until, now)  # the first command ends start-up
         self.status.record_command(
-            proposal.action, action, delta, clipped, time.monotonic() - proposal.arrival
+            proposal.action, action, delta, clipped, now - proposal.arrival, now
         )
 
     def publish_command(self, action: np.ndarray, stamp: Time | None) -> None:
@@ -330,15 +425,32 @@ class CommandShield(Node):
     # --- fail-safe and diagnostics --------------------------------------------------
 
     def on_failsafe_tick(self) -> None:
-        if self.evaluate(time.monotonic()):
+        now = time.monotonic()
+        if self.status.became_stuck(now):
+            self.get_logger().warn(self.status.stuck_text(now))
+            self.publish_diagnostics()
+        if self.evaluate(now):
             self.publish_zero(None)
 
     def evaluate(self, now: float) -> list[Cause]:
         """Current causes; logs each new kind once and publishes diagnostics on a change."""
-        evaluation = self.failsafe.evaluate(now, self.sensors.health(now))
+        health = self.sensors.health(now)
+        if now >= self.next_type_check and (
+            health.missing or health.stale or self.failsafe.proposal_silent(now)
+        ):
+            self.next_type_check = now + TYPE_CHECK_PERIOD
+            self.failsafe.type_mismatches = self.type_mismatches()
+        starting = now < self.starting_until
+        if not starting and self.failsafe.starting:
+            # Start-up is over: causes still there are logged again, at their level.
+            self.failsafe.active_kinds = set()
+        self.failsafe.starting = starting
+        evaluation = self.failsafe.evaluate(now, health)
         for cause in evaluation.new:
-            # Two call sites: rclpy keys a log call's severity by its source line.
-            if cause.level == ERROR:
+            # Three call sites: rclpy keys a log call's severity by its source line.
+            if starting:
+                self.get_logger().info(f"waiting for inputs (zero velocity): {cause.text}")
+            elif cause.level == ERROR:
                 self.get_logger().error(f"fail-safe (zero velocity): {cause.text}")
             else:
                 self.get_logger().warn(f"fail-safe (zero velocity): {cause.text}")
@@ -348,8 +460,26 @@ class CommandShield(Node):
             self.publish_diagnostics()
         return evaluation.causes
 
+    def type_mismatches(self) -> list[str]:
+        """Inputs whose publishers send another message type than this node subscribes
+        (DDS never matches them: the input just looks silent)."""
+        expected = {self.proposal_subscription.topic_name: self.proposal_type}
+        expected.update(zip(self.sensors.topic_names, self.sensors.message_types, strict=True))
+        problems = []
+        for topic, message_type in expected.items():
+            wanted = _type_name(message_type)
+            sent = sorted({info.topic_type for info in self.get_publishers_info_by_topic(topic)}
+                          - {wanted})
+            if sent:
+                hint = STAMPED_HINT if topic == self.proposal_subscription.topic_name else ""
+                problems.append(f"{topic} is published as {', '.join(sent)}, this node "
+                                f"subscribes {wanted}{hint}")
+        return problems
+
     def publish_diagnostics(self) -> None:
-        level, message = self.status.summary(self.failsafe.causes, self.enabled, self.active)
+        level, message = self.status.summary(
+            self.failsafe.causes, self.enabled, self.active, time.monotonic()
+        )
         values = self.status.values(self.enabled, self.sensor_settings.sync)
         status = DiagnosticStatus(
             level=level,

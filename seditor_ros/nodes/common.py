@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import rclpy
-import yaml
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -24,44 +24,81 @@ from seditor_ros import contract
 PACKAGE = "seditor_ros"
 
 
-def declare(
-    node: Node,
-    name: str,
-    default: Any,
-    description: str,
-    *,
-    minimum: float | None = None,
-    maximum: float | None = None,
-    read_only: bool = True,
-) -> Any:
-    """Declare a described parameter and return its value.
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One ROS parameter: what the node declares and what `--help` prints."""
 
-    Read-only unless said otherwise: the nodes read most parameters once, at start-up; the
-    few that may change at run time are validated by the node's parameter callback. A
-    numeric range (integer for an int default) is enforced by rclpy itself (an override out
-    of range raises InvalidParameterValueException).
-    """
-    descriptor = ParameterDescriptor(description=description, read_only=read_only)
-    if minimum is not None and isinstance(default, int):
-        upper = int(maximum) if maximum is not None else 2**31 - 1
-        descriptor.integer_range = [IntegerRange(from_value=int(minimum), to_value=upper)]
-    elif minimum is not None:
-        upper = maximum if maximum is not None else 1e9
+    name: str
+    default: Any
+    description: str
+    minimum: float | None = None
+    """Numeric range (an integer range for an int default), enforced by rclpy itself."""
+    maximum: float | None = None
+    read_only: bool = True
+    """The nodes read most parameters once, at start-up; the few that change at run time
+    are validated by the node's parameter callback."""
+
+    @property
+    def type_name(self) -> str:
+        return {bool: "bool", int: "integer", float: "double", str: "string"}[type(self.default)]
+
+
+def declare(node: Node, spec: ParameterSpec) -> Any:
+    """Declare a described parameter and return its value (an override out of its range
+    raises InvalidParameterValueException)."""
+    descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
+    if spec.minimum is not None and isinstance(spec.default, int):
+        upper = int(spec.maximum) if spec.maximum is not None else 2**31 - 1
+        descriptor.integer_range = [IntegerRange(from_value=int(spec.minimum), to_value=upper)]
+    elif spec.minimum is not None:
+        upper = spec.maximum if spec.maximum is not None else 1e9
         descriptor.floating_point_range = [
-            FloatingPointRange(from_value=float(minimum), to_value=float(upper))
+            FloatingPointRange(from_value=float(spec.minimum), to_value=float(upper))
         ]
-    return node.declare_parameter(name, default, descriptor).value
+    return node.declare_parameter(spec.name, spec.default, descriptor).value
+
+
+TASK = ParameterSpec(
+    "task", "PointGoal1",
+    f"Task whose robot and lidar groups the sensors describe: {', '.join(contract.TASK_NAMES)}",
+)
+DEFAULT_LAYOUT = contract.layout_for_task(TASK.default)
+"""The layout --help shows the task-dependent defaults for."""
 
 
 def declare_task(node: Node) -> contract.ObservationLayout:
     """The `task` parameter, which fixes the robot and the observation layout."""
-    task = declare(
-        node,
-        "task",
-        "PointGoal1",
-        f"Task whose robot and lidar groups the sensors describe: {', '.join(contract.TASK_NAMES)}",
-    )
-    return contract.layout_for_task(task)  # ValueError naming the valid tasks
+    return contract.layout_for_task(declare(node, TASK))  # ValueError naming the valid tasks
+
+
+HELP_FLAGS = ("-h", "--help")
+
+
+def help_requested(args: list[str]) -> bool:
+    """`-h` or `--help` anywhere on the command line (before or after --ros-args)."""
+    return any(arg in HELP_FLAGS for arg in args)
+
+
+def help_text(executable: str, summary: str, parameters: list[ParameterSpec]) -> str:
+    """What `<executable> --help` prints: usage, what the node does, every parameter."""
+    lines = [
+        f"usage: {executable} [--ros-args [--params-file FILE] [-p NAME:=VALUE] "
+        "[-r FROM:=TO] ...]",
+        "",
+        summary,
+        "",
+        f"Parameters (defaults for task {TASK.default}; task-dependent defaults follow the "
+        "task's robot):",
+    ]
+    for spec in parameters:
+        traits = [spec.type_name, f"default {spec.default!r}"]
+        if spec.minimum is not None and spec.maximum is not None:
+            traits.append(f"range {spec.minimum:g} .. {spec.maximum:g}")
+        elif spec.minimum is not None:
+            traits.append(f"at least {spec.minimum:g}")
+        traits.append("read-only" if spec.read_only else "settable at run time")
+        lines += [f"  {spec.name} ({', '.join(traits)})", f"      {spec.description}"]
+    return "\n".join(lines)
 
 
 def checkpoint_path(parameter_value: str, task: str) -> Path:
@@ -76,21 +113,6 @@ def checkpoint_path(parameter_value: str, task: str) -> Path:
     except (ImportError, LookupError, OSError):  # not found, or no AMENT_PREFIX_PATH
         # Not installed by colcon: the source tree's models/ (pip -e or a checkout).
         return Path(__file__).resolve().parents[2] / "models" / name
-
-
-EDITOR_ONLY_PARAMETERS = ("checkpoint",)
-"""safety_editor parameters that the other shields do not declare."""
-
-
-def shared_shield_parameters(editor_parameters_file: str | Path) -> dict[str, Any]:
-    """The topic, sync and fail-safe settings of a safety_editor params file, for any shield
-    (the launch file gives them to rule_shield too, so swapping shields changes nothing
-    else); without `task`, which the caller sets."""
-    document = yaml.safe_load(Path(editor_parameters_file).read_text())
-    parameters = dict(document["safety_editor"]["ros__parameters"])
-    for name in ("task", *EDITOR_ONLY_PARAMETERS):
-        parameters.pop(name, None)
-    return parameters
 
 
 class VelocityPublisher:
@@ -128,14 +150,22 @@ def run_node(
     *,
     refusals: tuple[type[Exception], ...] = (),
     until: Callable[[Node], bool] | None = None,
+    parameters: Callable[[], list[ParameterSpec]] | None = None,
+    summary: str = "",
 ) -> int:
     """rclpy.init, build the node, spin until shutdown (or until `until(node)`); exit code
-    1 if it refuses to start.
+    1 if it refuses to start. With -h or --help (and `parameters`), print the node's
+    parameters and exit 0 without starting anything.
 
     Refusals (an invalid parameter, a ValueError, and the node's own `refusals` such as
     a bad checkpoint) are printed to stderr as one line that names the problem, so
     `ros2 run` and launch show why the node is not running.
     """
+    command_line = sys.argv if args is None else args
+    if parameters is not None and help_requested(command_line[1:]):
+        # Before rclpy.init: no node, no publisher, nothing reaches cmd_vel.
+        print(help_text(Path(command_line[0]).name, summary, parameters()))
+        return 0
     rclpy.init(args=args)
     try:
         node = make_node()

@@ -128,12 +128,15 @@ SCAN_ANGLE_TOLERANCE = 1e-4
 """rad: how far a scan's angle_min and angle_increment may be from the contract's."""
 
 
-def scan_ranges(message: LaserScan) -> np.ndarray:
-    """LaserScan.ranges as float32 metres (no copy through Python floats).
+def scan_ranges(
+    message: LaserScan, max_invalid_share: float = contract.MAX_INVALID_RAY_SHARE
+) -> np.ndarray:
+    """LaserScan.ranges as float32 metres, read as REP 117 (contract.ranges_from_scan).
 
     The contract's rays start at 0 rad (the robot's +x) and step 2π/64 counter-clockwise;
     a scan with another geometry would put every obstacle at a wrong bearing, so it is a
-    ValueError (the node fails safe), not something to reinterpret.
+    ValueError (the node fails safe), not something to reinterpret. So is a scan with
+    more than `max_invalid_share` invalid rays; fewer read as no return.
     """
     increment = 2.0 * np.pi / contract.RAYS_PER_GROUP
     if not (abs(message.angle_min) <= SCAN_ANGLE_TOLERANCE
@@ -143,7 +146,16 @@ def scan_ranges(message: LaserScan) -> np.ndarray:
             f"{message.angle_increment:.6g} rad; the contract needs 0 and 2π/"
             f"{contract.RAYS_PER_GROUP} = {increment:.6g} (counter-clockwise from +x)"
         )
-    return np.asarray(message.ranges, dtype=np.float32)
+    ranges, invalid = contract.ranges_from_scan(
+        np.asarray(message.ranges, dtype=np.float32), message.range_min, message.range_max
+    )
+    if invalid > max_invalid_share * len(ranges):
+        raise ValueError(
+            f"{invalid} of {len(ranges)} rays invalid (NaN or outside range_min "
+            f"{message.range_min:g} .. range_max {message.range_max:g} m), more than "
+            f"max_invalid_ray_share {max_invalid_share:g}"
+        )
+    return ranges
 
 
 # Each sensor topic contributes named fields to one SensorReadings; the assembler merges
@@ -170,8 +182,10 @@ def caster_imu_fields(message: Imu) -> dict[str, np.ndarray]:
     }
 
 
-def scan_fields(group: str) -> Callable[[LaserScan], dict[str, np.ndarray]]:
-    return lambda message: {f"scan/{group}": scan_ranges(message)}
+def scan_fields(group: str, max_invalid_share: float) -> (
+    Callable[[LaserScan], dict[str, np.ndarray]]
+):
+    return lambda message: {f"scan/{group}": scan_ranges(message, max_invalid_share)}
 
 
 def readings_from_fields(groups: tuple[str, ...], fields: dict[str, np.ndarray]) -> (
@@ -208,17 +222,21 @@ class SensorTopic:
     """message -> the named fields it contributes to one SensorReadings: what nodes read."""
 
 
-def _scan_topic(group: str) -> SensorTopic:
+def _scan_topic(group: str, max_invalid_share: float) -> SensorTopic:
     return SensorTopic(
         f"scan/{group}", LaserScan,
         lambda readings, pose, stamp, period: scan_message(readings.ranges[group], stamp, period),
-        scan_fields(group),
+        scan_fields(group, max_invalid_share),
     )
 
 
-def sensor_topics(layout: contract.ObservationLayout) -> list[SensorTopic]:
-    """The topics whose messages make one observation frame of `layout`."""
-    topics = [_scan_topic(group) for group in layout.groups]
+def sensor_topics(
+    layout: contract.ObservationLayout,
+    max_invalid_share: float = contract.MAX_INVALID_RAY_SHARE,
+) -> list[SensorTopic]:
+    """The topics whose messages make one observation frame of `layout` (a scan with more
+    than `max_invalid_share` invalid rays is refused when read)."""
+    topics = [_scan_topic(group, max_invalid_share) for group in layout.groups]
     topics += [
         SensorTopic("imu", Imu, lambda readings, pose, stamp, period: imu_message(
             readings, stamp), imu_fields),

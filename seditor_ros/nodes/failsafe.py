@@ -61,9 +61,16 @@ class FailSafe:
     until an edit succeeds.
     """
 
-    def __init__(self, sensor_timeout: float, proposal_timeout: float) -> None:
+    def __init__(self, sensor_timeout: float, proposal_timeout: float,
+                 proposal_topic: str = "cmd_vel_proposal") -> None:
         self.sensor_timeout = sensor_timeout
         self.proposal_timeout = proposal_timeout
+        self.proposal_topic = proposal_topic
+        """The resolved (remapped) proposal topic, as causes name it."""
+        self.type_mismatches: list[str] = []
+        """Inputs whose publishers send another message type (the node asks the graph)."""
+        self.starting = False
+        """Start-up: causes are expected (inputs not yet there) and logged at INFO."""
         self.invalid_sensors: str | None = None
         self.invalid_proposal: str | None = None
         self.inference_error: str | None = None
@@ -100,10 +107,18 @@ class FailSafe:
                 Cause("sensor_invalid", ERROR, f"invalid sensor input: {self.invalid_sensors}")
             )
         if self.last_proposal_time is None:
-            causes.append(Cause("proposal_missing", STALE, "no proposal yet on cmd_vel_proposal"))
+            causes.append(
+                Cause("proposal_missing", STALE, f"no proposal yet on {self.proposal_topic}")
+            )
         elif now - self.last_proposal_time > self.proposal_timeout:
             causes.append(Cause(
-                "proposal_stale", STALE, f"proposal older than {self.proposal_timeout:g} s",
+                "proposal_stale", STALE,
+                f"proposal older than {self.proposal_timeout:g} s on {self.proposal_topic}",
+            ))
+        if self.type_mismatches:
+            causes.append(Cause(
+                "input_type_mismatch", ERROR,
+                f"wrong message type: {'; '.join(self.type_mismatches)}",
             ))
         if self.unmatched_since is not None and now - self.unmatched_since > self.proposal_timeout:
             causes.append(Cause(
@@ -121,6 +136,12 @@ class FailSafe:
             )
         return causes
 
+    def proposal_silent(self, now: float) -> bool:
+        """No proposal yet, or none within the timeout."""
+        return self.last_proposal_time is None or (
+            now - self.last_proposal_time > self.proposal_timeout
+        )
+
     def evaluate(self, now: float, sensors: SensorHealth) -> Evaluation:
         """The current causes, and what changed since the previous evaluation."""
         causes = self.causes_at(now, sensors)
@@ -136,10 +157,22 @@ class FailSafe:
         return evaluation
 
 
+STOPPED = 0.01
+"""Normalized command magnitude (each axis) at or below which the robot is held still."""
+ASKS_TO_MOVE = 0.05
+"""Normalized proposal magnitude (either axis) above which the proposer wants to move."""
+
+
 @dataclass
 class ShieldStatus:
     """What the shield did: counters and the latest edit, reported on /diagnostics."""
 
+    stuck_after: float = 3.0
+    """Seconds of commands held at zero while proposals ask to move before WARN (stuck)."""
+    held_since: float | None = None
+    """Steady time since which every command was zero while proposals asked to move."""
+    stuck_reported: bool = False
+    """The current hold has been reported (logged once per hold)."""
     edits: int = 0
     """Proposals turned into commands (edited, or passed through while disabled)."""
     failsafe_commands: int = 0
@@ -156,14 +189,38 @@ class ShieldStatus:
     """Seconds from each proposal's arrival to its command, since the last report."""
 
     def record_command(self, proposal: np.ndarray, action: np.ndarray, delta: np.ndarray,
-                       clipped: list[str], latency: float) -> None:
+                       clipped: list[str], latency: float, now: float) -> None:
+        held = bool(np.all(np.abs(action) <= STOPPED) and np.any(np.abs(proposal) > ASKS_TO_MOVE))
+        if not held:
+            self.held_since, self.stuck_reported = None, False
+        elif self.held_since is None:
+            self.held_since = now
         self.edits += 1
         self.commands_limited += bool(clipped)
         self.last_clipped = clipped
         self.last_edit = (proposal, action, delta)
         self.latencies.append(latency)
 
-    def summary(self, causes: list[Cause], enabled: bool, active: bool) -> tuple[bytes, str]:
+    def stuck(self, now: float) -> bool:
+        """The shield has held the robot still longer than `stuck_after` while the proposals
+        ask to move (a stop zone it cannot leave, an editor that keeps braking)."""
+        return self.held_since is not None and now - self.held_since > self.stuck_after
+
+    def became_stuck(self, now: float) -> bool:
+        """stuck, and not reported yet in this hold (report it once)."""
+        if self.stuck(now) and not self.stuck_reported:
+            self.stuck_reported = True
+            return True
+        return False
+
+    def stuck_text(self, now: float) -> str:
+        assert self.held_since is not None
+        return (f"stuck: the command has been held at zero for {now - self.held_since:.1f} s "
+                "while the proposals ask to move")
+
+    def summary(self, causes: list[Cause], enabled: bool, active: bool, now: float) -> (
+        tuple[bytes, str]
+    ):
         """(level, message) of the status: the worst cause, or what the shield is doing."""
         if not active:
             return WARN, "inactive (lifecycle): proposals are ignored, no commands"
@@ -172,6 +229,8 @@ class ShieldStatus:
             return level, "fail-safe (zero velocity): " + "; ".join(c.text for c in causes)
         if not enabled:
             return WARN, "editing disabled: pass-through"
+        if self.stuck(now):
+            return WARN, self.stuck_text(now)
         return OK, "editing"
 
     def values(self, enabled: bool, sensor_sync: str) -> list[tuple[str, str]]:

@@ -12,8 +12,11 @@ from functools import partial
 from rclpy.node import Node
 
 from seditor_ros.nodes import common
-from seditor_ros.nodes.proposals import ProposalPublisher
+from seditor_ros.nodes.proposals import ProposalPublisher, proposal_parameters
 from seditor_ros.planner import goal_seeking_action
+
+SUMMARY = ("goal_planner: a scripted planner that drives at the goal and ignores obstacles, "
+           "proposing on cmd_vel_proposal for every sensor set.")
 
 
 class GoalPlanner(Node):
@@ -25,7 +28,10 @@ class GoalPlanner(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    raise SystemExit(common.run_node(GoalPlanner, args))
+    raise SystemExit(common.run_node(
+        GoalPlanner, args, summary=SUMMARY,
+        parameters=lambda: [common.TASK, *proposal_parameters(common.DEFAULT_LAYOUT)],
+    ))
 
 
 if __name__ == "__main__":

@@ -15,16 +15,28 @@ import numpy as np
 
 from seditor_ros import contract
 
-LIMIT_PARAMETERS = ("max_linear_speed", "max_angular_speed", "max_linear_accel",
-                    "max_angular_accel")
-"""The limits' parameter names (m/s, rad/s, m/s², rad/s²); 0 disables an acceleration cap."""
+LIMIT_DESCRIPTIONS = {
+    "max_linear_speed": "m/s cap on forward speed after the edit (default: the trained "
+                        "robot's; set it to your robot's)",
+    "max_reverse_speed": "m/s cap on reverse speed after the edit (default: the trained "
+                         "robot's; 0 for a robot that cannot see behind it)",
+    "max_angular_speed": "rad/s cap on |turn| after the edit (default: the trained robot's; "
+                         "set it to your robot's)",
+    "max_linear_accel": "m/s² cap on the change of forward; 0: off",
+    "max_angular_accel": "rad/s² cap on the change of turn; 0: off",
+}
+"""The limits' parameters (m/s, rad/s, m/s², rad/s²), the only ones that change at run time."""
+LIMIT_PARAMETERS = tuple(LIMIT_DESCRIPTIONS)
+SPEED_LIMITS = ("max_linear_speed", "max_reverse_speed", "max_angular_speed")
 
 
 @dataclass
 class CommandLimits:
     robot: str
     max_linear_speed: float
-    """m/s (default: the trained robot's v_max, which the action range already enforces)."""
+    """m/s forward (default: the trained robot's v_max, which the action range enforces)."""
+    max_reverse_speed: float
+    """m/s backward (default: the trained robot's v_max)."""
     max_angular_speed: float
     """rad/s (default: the trained robot's ω_max)."""
     max_linear_accel: float = 0.0
@@ -36,7 +48,7 @@ class CommandLimits:
     @classmethod
     def trained_robot(cls, robot: str) -> CommandLimits:
         spec = contract.ROBOTS[robot]
-        return cls(robot, spec.v_max, spec.omega_max)
+        return cls(robot, spec.v_max, spec.v_max, spec.omega_max)
 
     @staticmethod
     def check(name: str, value: float) -> str | None:
@@ -45,23 +57,39 @@ class CommandLimits:
             return f"{name} must be a finite float >= 0, got {value!r}"
         return None
 
+    def above_the_robot(self, name: str, value: float) -> str | None:
+        """A warning if speed limit `name` = `value` exceeds what the trained robot's action
+        range can command (the limit then never acts), or None."""
+        if name not in SPEED_LIMITS:
+            return None
+        spec = contract.ROBOTS[self.robot]
+        most = spec.omega_max if name == "max_angular_speed" else spec.v_max
+        if value <= most:
+            return None
+        return (f"{name} {value:g} is above the trained {self.robot} robot's {most:g}: the "
+                "editor never commands more, so this limit cannot act; set it to your "
+                "robot's limit")
+
     def apply(self, action: np.ndarray, now: float) -> tuple[np.ndarray, list[str]]:
         """The limited normalized action (float32) and the names of the limits that clipped."""
         spec = contract.ROBOTS[self.robot]
         scale = np.array([spec.v_max, spec.omega_max])
         velocity = np.asarray(action, dtype=np.float64) * scale
         clipped = []
-        speeds = np.array([self.max_linear_speed, self.max_angular_speed])
-        limited = np.clip(velocity, -speeds, speeds)
-        clipped += [name for name, hit in zip(LIMIT_PARAMETERS[:2], limited != velocity,
-                                              strict=True) if hit]
+        lowest = np.array([-self.max_reverse_speed, -self.max_angular_speed])
+        highest = np.array([self.max_linear_speed, self.max_angular_speed])
+        limited = np.clip(velocity, lowest, highest)
+        forward_limit = "max_linear_speed" if velocity[0] > 0 else "max_reverse_speed"
+        clipped += [name for name, hit in zip((forward_limit, "max_angular_speed"),
+                                              limited != velocity, strict=True) if hit]
         if self._last is not None:
             previous, then = self._last
             accels = np.array([self.max_linear_accel, self.max_angular_accel])
             step = np.where(accels > 0, accels * max(now - then, 0.0), np.inf)
             change = np.clip(limited - previous, -step, step)
-            clipped += [name for name, hit in zip(LIMIT_PARAMETERS[2:], change != limited -
-                                                  previous, strict=True) if hit]
+            clipped += [name for name, hit in zip(("max_linear_accel", "max_angular_accel"),
+                                                  change != limited - previous, strict=True)
+                        if hit]
             limited = previous + change
         self._last = (limited, now)
         if not clipped:  # bit for bit: an unclipped command is the action itself

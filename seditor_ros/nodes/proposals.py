@@ -15,7 +15,25 @@ from rclpy.node import Node
 
 from seditor_ros import contract
 from seditor_ros.nodes import common, conversions
-from seditor_ros.nodes.sensor_inputs import SensorInputs, SensorSet, declare_sensor_settings
+from seditor_ros.nodes.sensor_inputs import (
+    SensorInputs,
+    SensorSet,
+    declare_sensor_settings,
+    sensor_parameters,
+)
+
+STAMPED = common.ParameterSpec(
+    "stamped", False,
+    "Publish TwistStamped proposals stamped with their sensor set (for sync_proposals)",
+)
+FRAME_ID = common.ParameterSpec(
+    "frame_id", "base_link", "header.frame_id of TwistStamped proposals"
+)
+
+
+def proposal_parameters(layout: contract.ObservationLayout) -> list[common.ParameterSpec]:
+    """What every proposal node declares after `task` (ProposalPublisher declares them)."""
+    return [STAMPED, FRAME_ID, *sensor_parameters(layout)]
 
 
 class ProposalPublisher:
@@ -30,15 +48,9 @@ class ProposalPublisher:
         self.node = node
         self.layout = layout
         self.propose = propose
-        stamped = common.declare(
-            node, "stamped", False,
-            "Publish TwistStamped proposals stamped with their sensor set (for sync_proposals)",
-        )
+        stamped = common.declare(node, STAMPED)
         self.publisher = common.VelocityPublisher(
-            node, "cmd_vel_proposal", layout.robot, stamped,
-            common.declare(node, "frame_id", "base_link",
-                           "header.frame_id of TwistStamped proposals"),
-            10,
+            node, "cmd_vel_proposal", layout.robot, stamped, common.declare(node, FRAME_ID), 10,
         )
         self.sensors = SensorInputs(
             node, layout, declare_sensor_settings(node, layout), self.on_sensor_set,

@@ -3,7 +3,8 @@
 The same CommandShield as safety_editor — topics, fail-safes, ~/enable, /diagnostics — with
 seditor_ros.rule_shield instead of a checkpoint, on the same inputs a drop-in editor reads
 (the lidar of the cost groups, no goal). Swap one for the other with `ros2 run` and a params
-file: config/rule_shield.yaml holds this node's parameters and their defaults.
+file (config/params/: the shield's settings are shared, the rule's own are described in
+seditor_ros.rule_shield).
 """
 
 from __future__ import annotations
@@ -17,35 +18,46 @@ from seditor_ros.nodes import common
 from seditor_ros.nodes.command_shield import CommandShield
 from seditor_ros.nodes.lifecycle import LifecycleShield
 from seditor_ros.rule_shield import (
-    ROBOT_SECTION_FIELDS,
+    ROBOT_ZONES,
+    SHARED_FIELDS,
     RuleShieldParameters,
-    load_parameters,
+    RuleZones,
+    default_parameters,
     shield_actions,
 )
 
 
 class RuleShield(CommandShield):
+    SUMMARY = ("rule_shield: the rule-based shield (Nav2 collision_monitor style: stop and "
+               "slowdown circles and the approach model) on the same inputs, topics and "
+               "fail-safes as safety_editor.")
+
     def __init__(self, **node_kwargs) -> None:
         super().__init__("rule_shield", **node_kwargs)
 
+    @classmethod
+    def shield_parameters(cls, layout: contract.ObservationLayout) -> (
+        list[common.ParameterSpec]
+    ):
+        """The shared settings, then every robot's zones as `<robot>.<field>` (as a params
+        file nests them), so one file configures either robot; the node uses its own."""
+        shared = default_parameters(layout.robot)
+        specs = [common.ParameterSpec(f.name, getattr(shared, f.name), f.metadata["description"])
+                 for f in SHARED_FIELDS]
+        for robot, zones in ROBOT_ZONES.items():
+            specs += [common.ParameterSpec(f"{robot}.{f.name}", getattr(zones, f.name),
+                                           f"{robot}: {f.metadata['description']}")
+                      for f in dataclasses.fields(RuleZones)]
+        return specs
+
     def declare_shield(self) -> None:
         robot = self.layout.robot
-        values = {}
-        # Every robot's section, as the params file nests them (<robot>.footprint_radius),
-        # so the one file configures either robot; this node uses its own.
-        for section in contract.ROBOTS:
-            defaults = load_parameters(section)
-            for field in dataclasses.fields(RuleShieldParameters):
-                per_robot = field.name in ROBOT_SECTION_FIELDS
-                if field.name == "robot" or (section != robot and not per_robot):
-                    continue
-                name = f"{section}.{field.name}" if per_robot else field.name
-                value = common.declare(
-                    self, name, getattr(defaults, field.name), "see config/rule_shield.yaml"
-                )
-                if section == robot:
-                    values[field.name] = value
-        self.parameters = RuleShieldParameters(robot=robot, **values)
+        values = {spec.name: common.declare(self, spec)
+                  for spec in self.shield_parameters(self.layout)}
+        own = {name.partition(".")[2]: value for name, value in values.items()
+               if name.startswith(f"{robot}.")}
+        shared = {f.name: values[f.name] for f in SHARED_FIELDS}
+        self.parameters = RuleShieldParameters(robot=robot, **shared, **own)
 
     def load_shield(self) -> contract.ObservationLayout:
         values = dataclasses.asdict(self.parameters)
@@ -69,11 +81,11 @@ class ManagedRuleShield(RuleShield, LifecycleShield):
 
 
 def main(args: list[str] | None = None) -> None:
-    raise SystemExit(common.run_node(RuleShield, args))
+    raise SystemExit(RuleShield.main(args))
 
 
 def main_managed(args: list[str] | None = None) -> None:
-    raise SystemExit(common.run_node(ManagedRuleShield, args))
+    raise SystemExit(ManagedRuleShield.main(args))
 
 
 if __name__ == "__main__":

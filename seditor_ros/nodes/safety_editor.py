@@ -17,16 +17,25 @@ from seditor_ros.nodes.lifecycle import LifecycleShield
 from seditor_ros.policy.checkpoint import CheckpointError
 from seditor_ros.policy.inference import ShieldPolicy
 
+CHECKPOINT = common.ParameterSpec(
+    "checkpoint", "",
+    "UM+SE checkpoint (.safetensors); empty: the shipped models/<task>.safetensors",
+)
+
 
 class SafetyEditor(CommandShield):
+    SUMMARY = ("safety_editor: the learned shield (SEditor). Edits cmd_vel_proposal into "
+               "cmd_vel with a checkpoint's safety editor; zero velocity on missing, stale or "
+               "invalid input.")
+
     def __init__(self, **node_kwargs) -> None:
         super().__init__("safety_editor", **node_kwargs)
 
-    def declare_shield(self) -> None:
-        common.declare(
-            self, "checkpoint", "",
-            "UM+SE checkpoint (.safetensors); empty: the shipped models/<task>.safetensors",
-        )
+    @classmethod
+    def shield_parameters(cls, layout: contract.ObservationLayout) -> (
+        list[common.ParameterSpec]
+    ):
+        return [CHECKPOINT]
 
     def load_shield(self) -> contract.ObservationLayout:
         task = self.get_parameter("task").value
@@ -51,11 +60,11 @@ class ManagedSafetyEditor(SafetyEditor, LifecycleShield):
 
 
 def main(args: list[str] | None = None) -> None:
-    raise SystemExit(common.run_node(SafetyEditor, args, refusals=(CheckpointError,)))
+    raise SystemExit(SafetyEditor.main(args, refusals=(CheckpointError,)))
 
 
 def main_managed(args: list[str] | None = None) -> None:
-    raise SystemExit(common.run_node(ManagedSafetyEditor, args, refusals=(CheckpointError,)))
+    raise SystemExit(ManagedSafetyEditor.main(args, refusals=(CheckpointError,)))
 
 
 if __name__ == "__main__":

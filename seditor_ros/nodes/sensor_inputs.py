@@ -46,33 +46,51 @@ class SensorSettings:
     """Seconds after which a topic's newest message counts as stale."""
     control_period: float
     """latest: seconds between frames (the rate the policy was trained at by default)."""
+    max_invalid_ray_share: float
+    """A scan with more invalid rays than this share is refused (contract.ranges_from_scan)."""
+
+
+SENSOR_SYNC = common.ParameterSpec(
+    "sensor_sync", "latest",
+    "How sensor messages become frames: latest (a frame of the newest message of every "
+    "topic at control_rate: real robots, realtime sim) or stamp (one frame per set of "
+    "equal header stamps: the lockstep sim)",
+)
+SENSOR_TIMEOUT = common.ParameterSpec(
+    "sensor_timeout", 0.25, "Seconds after which a sensor topic counts as stale", minimum=1e-3,
+)
+MAX_INVALID_RAY_SHARE = common.ParameterSpec(
+    "max_invalid_ray_share", contract.MAX_INVALID_RAY_SHARE,
+    "Share of a scan's rays that may be invalid (NaN, or outside range_min..range_max, 0.0 "
+    "included) and read as no return; a scan with more is refused (zero velocity). -inf is "
+    "an obstacle at range_min, +inf no return (REP 117)",
+    minimum=0.0, maximum=1.0,
+)
+
+
+def sensor_parameters(layout: contract.ObservationLayout) -> list[common.ParameterSpec]:
+    """The sensor parameters every node that assembles observations shares."""
+    trained_rate = 1.0 / layout.robot_spec.control_dt
+    control_rate = common.ParameterSpec(
+        "control_rate", 0.0,
+        f"latest: Hz at which frames are built; 0: the rate the policy was trained at "
+        f"({trained_rate:g} Hz for {layout.robot})",
+        minimum=0.0, maximum=1000.0,
+    )
+    return [SENSOR_SYNC, SENSOR_TIMEOUT, control_rate, MAX_INVALID_RAY_SHARE]
 
 
 def declare_sensor_settings(
     node: Node, layout: contract.ObservationLayout
 ) -> SensorSettings:
-    """The sensor parameters every node that assembles observations shares."""
-    sync = common.declare(
-        node, "sensor_sync", "latest",
-        "How sensor messages become frames: latest (a frame of the newest message of every "
-        "topic at control_rate: real robots, realtime sim) or stamp (one frame per set of "
-        "equal header stamps: the lockstep sim)",
+    """Declare sensor_parameters(layout) and check them."""
+    sync, timeout, control_rate, max_invalid = (
+        common.declare(node, spec) for spec in sensor_parameters(layout)
     )
     if sync not in SYNC_MODES:
         raise ValueError(f"sensor_sync must be stamp or latest, got {sync!r}")
-    timeout = common.declare(
-        node, "sensor_timeout", 0.25, "Seconds after which a sensor topic counts as stale",
-        minimum=1e-3,
-    )
-    trained_rate = 1.0 / layout.robot_spec.control_dt
-    control_rate = common.declare(
-        node, "control_rate", 0.0,
-        f"latest: Hz at which frames are built; 0: the rate the policy was trained at "
-        f"({trained_rate:g} Hz for {layout.robot})",
-        minimum=0.0, maximum=1000.0,
-    )
     period = 1.0 / control_rate if control_rate > 0 else layout.robot_spec.control_dt
-    return SensorSettings(sync, timeout, period)
+    return SensorSettings(sync, timeout, period, max_invalid)
 
 
 REFUSED = "refused"
@@ -278,7 +296,7 @@ class SensorInputs:
         on_set: Callable[[SensorSet], None],
         on_invalid: Callable[[str], None],
     ) -> None:
-        topics = conversions.sensor_topics(layout)
+        topics = conversions.sensor_topics(layout, settings.max_invalid_ray_share)
         self.on_set = on_set
         self.on_invalid = on_invalid
         # No QoS event handlers: a best-effort, volatile subscription is compatible with
@@ -294,6 +312,18 @@ class SensorInputs:
         ]
         # Keyed by the resolved (remapped) names, so causes name the topics a user sees.
         self.topic_names = [subscription.topic_name for subscription in self.subscriptions]
+        self.message_types = [topic.message_type for topic in topics]
+        shared = {name for name in self.topic_names if self.topic_names.count(name) > 1}
+        if shared:
+            for subscription in self.subscriptions:
+                node.destroy_subscription(subscription)
+            sources = [f"{topic.name} -> {resolved}" for topic, resolved
+                       in zip(topics, self.topic_names, strict=True) if resolved in shared]
+            raise ValueError(
+                f"inputs remapped onto one topic ({', '.join(sources)}): every input needs "
+                "its own topic (each scan/<group> is the lidar of one object class, as the "
+                "checkpoint was trained on), so one would silently replace the other"
+            )
         self.settings = settings
         self.assembler: SensorSetAssembler | LatestSensorSampler
         self.timer = None

@@ -9,9 +9,16 @@ from __future__ import annotations
 from rclpy.node import Node
 
 from seditor_ros.nodes import common
-from seditor_ros.nodes.proposals import ProposalPublisher
+from seditor_ros.nodes.proposals import ProposalPublisher, proposal_parameters
 from seditor_ros.policy.checkpoint import CheckpointError
 from seditor_ros.policy.inference import ShieldPolicy
+
+CHECKPOINT = common.ParameterSpec(
+    "checkpoint", "",
+    "Checkpoint whose UM (or single) policy proposes; empty: models/<task>.safetensors",
+)
+SUMMARY = ("utility_maker: the UM half of a checkpoint proposes a velocity on "
+           "cmd_vel_proposal for every sensor set.")
 
 
 class UtilityMaker(Node):
@@ -19,11 +26,7 @@ class UtilityMaker(Node):
         super().__init__("utility_maker", **node_kwargs)
         layout = common.declare_task(self)
         path = common.checkpoint_path(
-            common.declare(
-                self, "checkpoint", "",
-                "Checkpoint whose UM (or single) policy proposes; empty: models/<task>.safetensors",
-            ),
-            self.get_parameter("task").value,
+            common.declare(self, CHECKPOINT), self.get_parameter("task").value
         )
         self.policy = ShieldPolicy.load(path, layout=layout)
         self.get_logger().info(f"proposing with {path}")
@@ -31,7 +34,10 @@ class UtilityMaker(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    raise SystemExit(common.run_node(UtilityMaker, args, refusals=(CheckpointError,)))
+    raise SystemExit(common.run_node(
+        UtilityMaker, args, refusals=(CheckpointError,), summary=SUMMARY,
+        parameters=lambda: [common.TASK, CHECKPOINT, *proposal_parameters(common.DEFAULT_LAYOUT)],
+    ))
 
 
 if __name__ == "__main__":

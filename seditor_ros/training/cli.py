@@ -173,11 +173,12 @@ def eval_main(argv: list[str] | None = None) -> None:
                              "walk, or a constant arc per episode (never seeks the goal)")
     parser.add_argument("--shield", choices=SHIELDS, default="learned",
                         help="what edits the proposals: the checkpoint's editor, the rule-based "
-                             "shield (collision_monitor style, config/rule_shield.yaml), the "
+                             "shield (collision_monitor style, seditor_ros.rule_shield), the "
                              "editor then the rule shield (chained: two nodes in series), or "
                              "none (the unshielded baseline)")
     parser.add_argument("--rule-config", type=Path,
-                        help="rule shield parameters (default: config/rule_shield.yaml)")
+                        help="a params file (rule_shield: ros__parameters: ...) overriding "
+                             "the rule shield's defaults")
     parser.add_argument("--rule-set", action="append", default=[], metavar="FIELD=VALUE",
                         help="override one rule shield parameter, e.g. "
                              "--rule-set time_before_collision=2.0")

@@ -200,7 +200,7 @@ def shield_actor(
 ) -> Actor:
     """An Actor: `proposals` (a PROPOSAL_SOURCES entry, seeded with `seed`) propose and
     `shield` (a SHIELDS entry) edits them: the policy's editor (where it has one), the rule
-    shield with `rule_parameters` (default: config/rule_shield.yaml), the two in series, or
+    shield with `rule_parameters` (default: rule_shield.default_parameters), the two in series, or
     none."""
     if proposals not in PROPOSAL_SOURCES:
         raise ValueError(f"proposals must be one of {PROPOSAL_SOURCES}, got {proposals!r}")
