@@ -243,10 +243,11 @@ def _console_script(name: str):
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 SHIELDS = ("safety_editor", "rule_shield")
-EDIT_WITHIN = 2.0
+EDIT_WITHIN = 3.0
 """s from a shield's first cmd_vel message (its first fail-safe zero, sent as it
-activates) to its first edit: DDS discovery of the new process on localhost takes up to
-about 1 s of it (measured 0.3-1.0 s), the edit itself milliseconds."""
+activates) to its first edit. Nearly all of it is DDS discovery of the new process on
+localhost: 0.7-0.8 s on an idle 2-core machine, 2.1 s measured with two other test runs
+beside it; the edit itself takes milliseconds."""
 
 
 def documented_commands() -> dict[str, list[list[str]]]:
@@ -302,7 +303,10 @@ def test_the_documented_ros2_run_lines_edit_within_a_second(ros, params_file: st
             print(f"{shield} with {params_file}: first edit {edit - first:.2f} s after its "
                   "first command")
             assert edit - first <= EDIT_WITHIN, (shield, edit - first, output)
-            assert "[WARN]" not in output and "[ERROR]" not in output, output
+            # Nothing above INFO while inputs were not yet due (later, a host stalled by
+            # other load may make inputs stale for a moment: that warning is right).
+            start_up = output.partition("editing resumed")[0]
+            assert "[WARN]" not in start_up and "[ERROR]" not in output, output
 
 
 @contextlib.contextmanager

@@ -1,20 +1,26 @@
 """seditor-sweep end to end on a private local Ray: a two-trial grid whose sweep is kill -9'd
 once one trial has finished and the other has checkpointed; no trainer and no Ray process
 outlives it; run again, the finished trial is skipped and the other resumes from its
-checkpoint, and one table lists both as finished."""
+checkpoint, and one table lists both as finished. Meanwhile Ray listens on loopback only and
+runs no dashboard process (whose usage-stats module asks the cloud metadata servers who hosts
+it, usage stats off or not)."""
 
 import contextlib
+import ipaddress
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
+from seditor_ros.training import sweep
 from seditor_ros.training.cli import sweep_main
 from seditor_ros.training.sweep import SweepSpec, Trial, saved_counters
 from seditor_ros.training.trainer import METRICS_FILE
@@ -30,6 +36,8 @@ GRID = ["--tasks", "PointGoal1", "--algos", "seditor", "--seeds", "0", "1",
 RAY_AGENTS = ("ray::DashboardAgent", "ray::RuntimeEnvAgent")
 """Ray's per-node agents: after a kill -9 of the driver they try for a minute to tell the
 dead GCS that the raylet died, then exit; the test ends them by pid instead of waiting."""
+DASHBOARD = "ray/dashboard/dashboard.py"
+"""In the command line of Ray's dashboard process."""
 
 
 def process_table() -> dict[int, tuple[int, str]]:
@@ -44,6 +52,40 @@ def process_table() -> dict[int, tuple[int, str]]:
             continue
         table[int(entry.name)] = (int(fields[1]), fields[19])
     return table
+
+
+def below(root: int, table: dict[int, tuple[int, str]]) -> set[int]:
+    """Every pid under `root` in a process_table()."""
+    found, frontier = set(), {root}
+    while frontier:
+        frontier = {pid for pid, (parent, _) in table.items() if parent in frontier}
+        found |= frontier
+    return found
+
+
+def listening_addresses(pids: set[int]) -> set[str]:
+    """The local addresses of the TCP sockets that the processes `pids` listen on."""
+    inodes = set()
+    for pid in pids:
+        with contextlib.suppress(OSError):  # it ended meanwhile
+            for fd in Path(f"/proc/{pid}/fd").iterdir():
+                with contextlib.suppress(OSError):
+                    inodes.add(os.readlink(fd).removeprefix("socket:[").removesuffix("]"))
+    addresses = set()
+    for family, table in ((socket.AF_INET, "tcp"), (socket.AF_INET6, "tcp6")):
+        for line in Path(f"/proc/net/{table}").read_text().splitlines()[1:]:
+            fields = line.split()
+            if fields[3] == "0A" and fields[9] in inodes:  # TCP_LISTEN
+                # Hex, in 32-bit words of host (little-endian) byte order.
+                words = bytes.fromhex(fields[1].partition(":")[0])
+                raw = b"".join(words[i:i + 4][::-1] for i in range(0, len(words), 4))
+                addresses.add(socket.inet_ntop(family, raw))
+    return addresses
+
+
+def is_loopback(address: str) -> bool:
+    ip = ipaddress.ip_address(address)
+    return (getattr(ip, "ipv4_mapped", None) or ip).is_loopback
 
 
 def command_line(pid: int) -> str:
@@ -68,11 +110,7 @@ class Descendants(threading.Thread):
     def run(self) -> None:
         while self.running:
             table = process_table()
-            below, frontier = set(), {self.root}
-            while frontier:
-                frontier = {pid for pid, (parent, _) in table.items() if parent in frontier}
-                below |= frontier
-            for pid in below:
+            for pid in below(self.root, table):
                 command = command_line(pid)
                 if command or (pid, table[pid][1]) not in self.seen:
                     self.seen[pid, table[pid][1]] = command
@@ -166,6 +204,19 @@ def test_a_killed_sweep_resumes_skipping_finished_trials(tmp_path, monkeypatch, 
     assert [row["status"] for row in table] == ["finished", "submitted"]  # as it was then
     finished_state = (done / "trainer_state.safetensors").stat().st_mtime_ns
 
+    # What the private Ray instance (this driver included) listens on, once it has started.
+    seen: dict[str, Any] = {}
+    start_ray = sweep.start_ray
+
+    def start_ray_and_look(address: str | None, num_cpus: int | None) -> Any:
+        ray = start_ray(address, num_cpus)
+        seen.update(nodes=[node["NodeManagerAddress"] for node in ray.nodes()],
+                    gcs=ray.get_runtime_context().gcs_address,
+                    listening=listening_addresses({os.getpid(),
+                                                   *below(os.getpid(), process_table())}))
+        return ray
+
+    monkeypatch.setattr(sweep, "start_ray", start_ray_and_look)
     below_test = Descendants(os.getpid())
     try:
         sweep_main(["--sweep-dir", str(sweep_dir), *GRID])
@@ -175,6 +226,11 @@ def test_a_killed_sweep_resumes_skipping_finished_trials(tmp_path, monkeypatch, 
     # Ray's processes and the trainer were seen, and ray.shutdown() left none behind.
     assert any("seditor-train" in command for command in below_test.seen.values())
     below_test.wait_gone(5.0)
+    # No dashboard process in either run; this one listened on loopback only.
+    commands = [*below_driver.seen.values(), *below_test.seen.values()]
+    assert not [command for command in commands if DASHBOARD in command]
+    assert seen["nodes"] == ["127.0.0.1"] and seen["gcs"].startswith("127.0.0.1:"), seen
+    assert seen["listening"] and all(map(is_loopback, seen["listening"])), seen
 
     table = json.loads((sweep_dir / "results.json").read_text())["trials"]
     assert [row["trial"] for row in table] == [done.name, killed.name]

@@ -32,10 +32,10 @@ this driver: a killed sweep leaves no training behind (after a kill -9, Ray's tw
 agents linger for a minute, trying to report to the dead GCS, then exit).
 
 Local by default: a private Ray instance on this machine, started only if a trial is left
-to run (no dashboard, no usage stats: nothing contacts the network; Ray's processes do
-listen on local ports, behind its token authentication). With --address, the same sweep
-runs on an existing Ray cluster; every node then needs this package installed and the
-sweep directory on a filesystem that the nodes and this driver share.
+to run (no dashboard process, no usage stats: nothing contacts the network; Ray's
+processes listen on loopback ports only, behind its token authentication). With --address,
+the same sweep runs on an existing Ray cluster; every node then needs this package
+installed and the sweep directory on a filesystem that the nodes and this driver share.
 
 Ray workers import this module to run `run_trial`: its top level imports no torch (the
 driver's helpers import the trainer's file names lazily, already loaded by the CLI).
@@ -350,14 +350,28 @@ def _locked(sweep_dir: Path) -> Iterator[None]:
 def start_ray(address: str | None, num_cpus: int | None) -> Any:
     """Connect to the cluster at `address`, or start a private local Ray instance."""
     import logging
+    from unittest import mock
 
     # Read by Ray when it starts; set before the import so no code path sees it unset.
     os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
     import ray
+    from ray._private import ray_constants, services
 
     if address is not None:
         ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False)
-    else:
+        return ray
+    # The private instance sends nothing off this machine (internals of ray==2.60.0):
+    # - Ray's single-node mode (its default on macOS and Windows) makes 127.0.0.1 the node's
+    #   address, so GCS, raylet, object store and workers listen on loopback only, not on
+    #   every interface; _node_ip_address="127.0.0.1" is turned back into the interface's
+    #   address (services.resolve_ip_for_localhost).
+    # - No dashboard process: with include_dashboard=False it runs UsageStatsHead alone,
+    #   which asks 169.254.169.254 and metadata.google.internal which cloud it runs on
+    #   before it reads RAY_USAGE_STATS_ENABLED (usage_lib.get_cluster_config_to_report).
+    #   (None, None) is what start_api_server returns, and Ray carries on with, when that
+    #   process fails to start and the dashboard was not asked for.
+    with mock.patch.object(ray_constants, "ENABLE_RAY_CLUSTER", False), \
+            mock.patch.object(services, "start_api_server", return_value=(None, None)):
         # "local" never joins a cluster named by RAY_ADDRESS or found running here.
         ray.init(address="local", num_cpus=num_cpus or len(os.sched_getaffinity(0)),
                  include_dashboard=False, object_store_memory=OBJECT_STORE_BYTES,

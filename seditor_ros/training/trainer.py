@@ -17,6 +17,7 @@ from __future__ import annotations
 import collections
 import csv
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -106,6 +107,17 @@ class RecentStats:
         return self.window_violations / self.window_steps if self.window_steps else math.nan
 
 
+def native_bfloat16() -> bool:
+    """Whether this CPU multiplies bfloat16 in hardware (AMX or AVX-512 BF16). Without it
+    torch emulates bfloat16 matmuls: 49 ms against 0.7 ms for float32 (256 x 512 x 256, an
+    AVX2-only AMD EPYC)."""
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+    return "amx_bf16" in flags or "avx512_bf16" in flags
+
+
 class Trainer:
     def __init__(
         self,
@@ -124,6 +136,11 @@ class Trainer:
         self.command = command
         self.layout = contract.layout_for_task(self.task)
         torch.set_num_threads(config.torch_threads)  # process-wide; 1 is fastest on 2 cores
+        self.bfloat16 = config.bfloat16 and native_bfloat16()
+        if config.bfloat16 and not self.bfloat16:
+            print("bfloat16: this CPU has no native bfloat16 matmuls (no amx_bf16 or "
+                  "avx512_bf16 flag), where they run ~70x slower than float32: updates run "
+                  "in float32", file=sys.stderr)
         torch.manual_seed(seed)
         self.rng = np.random.default_rng(seed)
         self.algorithm: Algorithm = make_algorithm(algorithm_name, self.layout, config, seed)
@@ -394,7 +411,7 @@ class Trainer:
         ):
             return {}
         algorithm.step_lagrangian(-torch.from_numpy(np.stack(rollout_costs)).reshape(-1))
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.bfloat16):
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bfloat16):
             if self.replay is None:  # on-policy: the epochs over the rollout are inside
                 self.counters.updates += 1
                 return algorithm.update(self._rollout(on_policy_steps))
