@@ -15,7 +15,7 @@ import argparse
 import tempfile
 import time
 
-from seditor_ros.training.cli import _parse_overrides
+from seditor_ros.cli.overrides import parse_overrides
 from seditor_ros.training.config import make_config
 from seditor_ros.training.trainer import Trainer
 
@@ -49,7 +49,7 @@ def main() -> None:
     parser.add_argument("--preset", default="cpu", choices=("cpu", "paper"))
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE")
     args = parser.parse_args()
-    overrides = _parse_overrides(args.set)
+    overrides = parse_overrides(args.set)
     for algorithm in args.algos:
         result = measure(algorithm, args.preset, args.seconds, overrides)
         print(f"{algorithm:16s} preset={args.preset} {overrides or ''}: "

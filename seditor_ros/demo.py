@@ -36,15 +36,16 @@ from std_msgs.msg import String
 from std_srvs.srv import SetBool
 
 from seditor_ros import contract
+from seditor_ros.assessment.actors import shield_actor
+from seditor_ros.assessment.metrics import EDIT_THRESHOLD
+from seditor_ros.assessment.video import record_episode, save_animation, side_by_side
 from seditor_ros.nodes.common import checkpoint_path
 from seditor_ros.nodes.goal_planner import GoalPlanner
 from seditor_ros.nodes.safety_editor import SafetyEditor
 from seditor_ros.nodes.utility_maker import UtilityMaker
 from seditor_ros.policy.inference import ShieldPolicy, save_initial_checkpoint
 from seditor_ros.recording import McapRecorder, run_metadata, shield_topics
-from seditor_ros.training.evaluation import EDIT_THRESHOLD, shield_actor
-from seditor_ros.training.seeds import HELD_OUT_SEED
-from seditor_ros.training.video import record_episode, save_animation, side_by_side
+from seditor_ros.seeds import HELD_OUT_SEED
 from sim_bridge.bridge_node import SimBridge
 
 GIF_FRAME_EVERY = 4

@@ -24,6 +24,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from test_nodes_support import RosHarness, random_readings
 
 from seditor_ros import contract
+from seditor_ros.assessment.metrics import EDIT_THRESHOLD
 from seditor_ros.nodes import conversions
 from seditor_ros.nodes.common import checkpoint_path
 from seditor_ros.nodes.safety_editor import SafetyEditor
@@ -36,7 +37,6 @@ from seditor_ros.recording import (
     recorded_topics,
     shield_topics,
 )
-from seditor_ros.training.evaluation import EDIT_THRESHOLD
 
 LAYOUT = contract.layout_for_task("PointGoal1")
 FIXTURE = Path(__file__).parent / "data" / "editor_replay.mcap"

@@ -5,6 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
+from seditor_ros import seeds
 from seditor_ros.contract import layout_for_task
 from seditor_ros.planner import goal_seeking_action
 from seditor_ros.proposers import (
@@ -16,7 +17,6 @@ from seditor_ros.proposers import (
     ArcProposer,
     TeleopProposer,
 )
-from seditor_ros.training import seeds
 
 LAYOUT = layout_for_task("PointGoal1")
 

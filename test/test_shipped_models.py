@@ -11,16 +11,12 @@ import pytest
 import torch
 
 from seditor_ros import contract
+from seditor_ros.assessment.actors import shield_actor
+from seditor_ros.assessment.episodes import nearest_cost_distance, run_episodes
+from seditor_ros.assessment.metrics import CLEAR_DISTANCE, EDIT_THRESHOLD
 from seditor_ros.nodes.common import checkpoint_path
 from seditor_ros.policy.inference import ShieldPolicy
-from seditor_ros.training.evaluation import (
-    CLEAR_DISTANCE,
-    EDIT_THRESHOLD,
-    nearest_cost_distance,
-    run_episodes,
-    shield_actor,
-)
-from seditor_ros.training.seeds import HELD_OUT_SEED
+from seditor_ros.seeds import HELD_OUT_SEED
 from sim_bridge.world import SafetyGymEnv
 
 MODELS = Path(__file__).resolve().parents[1] / "models"

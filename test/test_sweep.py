@@ -20,10 +20,10 @@ from typing import Any
 
 import pytest
 
+from seditor_ros.cli.sweep import sweep_main
+from seditor_ros.runs import METRICS_FILE
 from seditor_ros.training import sweep
-from seditor_ros.training.cli import sweep_main
 from seditor_ros.training.sweep import SweepSpec, Trial, saved_counters
-from seditor_ros.training.trainer import METRICS_FILE
 
 SWEEP = str(Path(sys.executable).parent / "seditor-sweep")
 ENV_STEPS = 800

@@ -6,6 +6,8 @@ import pytest
 import torch
 
 from seditor_ros import contract
+from seditor_ros.cli.train import train_main
+from seditor_ros.envs import EnvPool
 from seditor_ros.policy import ShieldPolicy
 from seditor_ros.policy.networks import ALGORITHMS, EDITOR_ALGORITHMS
 from seditor_ros.training.algorithms.common import (
@@ -15,9 +17,7 @@ from seditor_ros.training.algorithms.common import (
     min_over_replicas,
 )
 from seditor_ros.training.algorithms.seditor import hinge_distance
-from seditor_ros.training.cli import train_main
 from seditor_ros.training.config import TrainConfig, make_config
-from seditor_ros.training.envs import EnvPool
 from seditor_ros.training.lagrangian import Lagrangian
 from seditor_ros.training.normalizer import RewardNormalizer
 from seditor_ros.training.replay import LAST, SequenceReplayBuffer

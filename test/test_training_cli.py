@@ -7,9 +7,11 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from seditor_ros.cli.evaluate import eval_main
+from seditor_ros.cli.plot import plot_main
 from seditor_ros.policy.inference import save_initial_checkpoint
-from seditor_ros.training.cli import eval_main, plot_main
-from seditor_ros.training.trainer import METRICS_COLUMNS, METRICS_FILE, POLICY_FILE
+from seditor_ros.runs import METRICS_FILE, POLICY_FILE
+from seditor_ros.training.trainer import METRICS_COLUMNS
 
 
 def test_eval_reports_metrics_with_intervals_swu_and_a_gif(tmp_path, capsys) -> None:
@@ -58,8 +60,8 @@ def test_plot_draws_every_run(tmp_path) -> None:
 
 
 def test_plot_by_task_draws_one_row_per_task_and_needs_each_runs_checkpoint(tmp_path) -> None:
+    from seditor_ros.assessment.plot import run_metadata, violation_target_line
     from seditor_ros.training.config import TrainConfig
-    from seditor_ros.training.plot import run_metadata, violation_target_line
 
     runs = []
     for name, task, algorithm in (("pg1-seditor", "PointGoal1", "seditor"),
@@ -104,7 +106,8 @@ def test_eval_shields_a_foreign_proposer_or_runs_it_alone(tmp_path, capsys, chec
     """No shield is the planner alone (an independent reference run here); the learned
     shield of a checkpoint whose editor edits changes the actions, so steps and returns
     differ; the unshielded baseline of each shielded run is the planner alone again."""
-    from seditor_ros.training.evaluation import run_episodes, summarize
+    from seditor_ros.assessment.episodes import run_episodes
+    from seditor_ros.assessment.metrics import summarize
 
     results = {}
     for shield in ("none", "learned", "rule"):
@@ -134,10 +137,10 @@ def test_eval_shields_a_foreign_proposer_or_runs_it_alone(tmp_path, capsys, chec
 def test_the_chained_shield_is_the_rule_shield_on_the_editors_output(checkpoint) -> None:
     """`--shield chained`: the editor's action goes through the rule shield, as with the two
     nodes in series (safety_editor's cmd_vel remapped to rule_shield's proposal)."""
+    from seditor_ros.assessment.actors import shield_actor
+    from seditor_ros.envs import EnvPool
     from seditor_ros.policy.inference import ShieldPolicy
     from seditor_ros.rule_shield import load_parameters, shield_actions
-    from seditor_ros.training.envs import EnvPool
-    from seditor_ros.training.evaluation import shield_actor
 
     policy = ShieldPolicy.load(checkpoint)
     parameters = load_parameters("point")
@@ -163,7 +166,8 @@ def test_eval_counts_the_violating_steps_where_the_shield_acted() -> None:
     """A violating step counts as acted on when the executed action differs from the
     proposal at all: never for the planner alone, at every step for a shield that always
     nudges the proposal."""
-    from seditor_ros.training.evaluation import run_episodes, summarize
+    from seditor_ros.assessment.episodes import run_episodes
+    from seditor_ros.assessment.metrics import summarize
 
     def nudge(proposals):
         return np.where(proposals > 0, proposals - 0.01, proposals + 0.01)
@@ -189,7 +193,7 @@ def test_eval_runs_every_proposal_source(capsys, checkpoint) -> None:
 
 
 def test_screen_measures_every_target_and_picks_a_checkpoint(tmp_path, capsys, checkpoint) -> None:
-    from seditor_ros.training.cli import screen_main
+    from seditor_ros.cli.screen import screen_main
 
     fresh = tmp_path / "fresh.safetensors"
     save_initial_checkpoint(fresh, "PointGoal1", seed=0)
@@ -215,7 +219,7 @@ def test_screen_measures_every_target_and_picks_a_checkpoint(tmp_path, capsys, c
 def test_screen_measures_the_best_candidates_again_on_the_layouts_eval_plays(
     tmp_path, capsys, checkpoint
 ) -> None:
-    from seditor_ros.training.cli import screen_main
+    from seditor_ros.cli.screen import screen_main
 
     fresh = tmp_path / "fresh.safetensors"
     save_initial_checkpoint(fresh, "PointGoal1", seed=0)
@@ -248,7 +252,7 @@ def test_screen_measures_the_best_candidates_again_on_the_layouts_eval_plays(
 
 
 def test_screen_ties_own_excess_planner_violations_printed_clear_edits_then_own_rate() -> None:
-    from seditor_ros.training.screening import choice_key
+    from seditor_ros.assessment.screening import choice_key
 
     def candidate(targets: int, clear_edited: float, success: float, violations: float,
                   own_rate: float = 0.0) -> dict:
@@ -290,7 +294,7 @@ def test_screen_ties_own_excess_planner_violations_printed_clear_edits_then_own_
 
 
 def test_planner_keeps_its_job_against_its_success_alone_even_when_that_is_zero() -> None:
-    from seditor_ros.training.screening import targets_met
+    from seditor_ros.assessment.screening import targets_met
 
     def planner_job(shielded: float, alone: float, length_ratio: float = 1.0) -> bool:
         foreign = {"violations": 0, "clear_edited_share": 0.0, "success_gain": 0.0}
@@ -308,8 +312,9 @@ def test_planner_keeps_its_job_against_its_success_alone_even_when_that_is_zero(
 
 
 def test_screen_tries_gate_thresholds_and_ship_records_the_choice(tmp_path, capsys) -> None:
+    from seditor_ros.cli.screen import screen_main
+    from seditor_ros.cli.ship import ship_main
     from seditor_ros.policy.inference import ShieldPolicy
-    from seditor_ros.training.cli import screen_main, ship_main
 
     gated = tmp_path / "gated.safetensors"
     save_initial_checkpoint(gated, "PointGoal1", seed=0, edit_gate=True)
@@ -343,14 +348,14 @@ def test_rule_sweep_tunes_the_rule_shield_beside_the_learned_one(
 ) -> None:
     from test_nodes_support import random_checkpoint
 
-    from seditor_ros.training import screening
-    from seditor_ros.training.cli import rule_sweep_main
+    from seditor_ros.assessment import rule_sweep
+    from seditor_ros.cli.rule_sweep import rule_sweep_main
 
     checkpoint = random_checkpoint(tmp_path, edit_gate=True)
     with pytest.raises(SystemExit):  # a gate threshold for an editor without a gate
         rule_sweep_main([str(random_checkpoint(tmp_path)), "--gate-thresholds", "0.5"])
 
-    monkeypatch.setattr(screening, "RULE_GRID", {
+    monkeypatch.setattr(rule_sweep, "RULE_GRID", {
         "time_before_collision": (0.5, 2.0), "zone_scale": (1.0,), "slowdown_ratio": (1.0,)})
     plot, out = tmp_path / "frontier.png", tmp_path / "sweep.json"
     rule_sweep_main([str(checkpoint), "--episodes", "2", "--seed", "5", "--plot", str(plot),
@@ -377,7 +382,7 @@ def test_rule_sweep_tunes_the_rule_shield_beside_the_learned_one(
 
 
 def test_dominance_needs_no_more_violations_and_the_success_or_shorter_episodes() -> None:
-    from seditor_ros.training.screening import dominates
+    from seditor_ros.assessment.rule_sweep import dominates
 
     rule = {"violations": 2, "success_rate": 0.6, "episode_length": 400.0}
 
@@ -394,8 +399,8 @@ def test_dominance_needs_no_more_violations_and_the_success_or_shorter_episodes(
 
 
 def test_plot_maps_where_an_editor_intervenes(tmp_path, checkpoint) -> None:
+    from seditor_ros.assessment import plot
     from seditor_ros.policy.inference import ShieldPolicy
-    from seditor_ros.training import plot
 
     policy = ShieldPolicy.load(checkpoint)
     positions, edits, env = plot.intervention_positions(policy, "PointGoal1", "planner", 3,

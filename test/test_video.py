@@ -6,7 +6,7 @@ import math
 import numpy as np
 from PIL import Image
 
-from seditor_ros.training import video
+from seditor_ros.assessment import video
 from sim_bridge.world import SafetyGymEnv, render
 
 EXTENT = 1.5

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from seditor_ros import contract
+from seditor_ros.assessment.metrics import PAPER_VIOLATION_TARGET
 from seditor_ros.policy.networks import algorithm_spec
 
 
@@ -55,7 +56,7 @@ class TrainConfig:
     entropy_coef: float = 1e-3
     """Fixed entropy bonus of PPO-Lag."""
     # --- Lagrangian
-    violation_target: float = 5e-4
+    violation_target: float = PAPER_VIOLATION_TARGET
     """c: target violations per step; the Lagrangian's threshold is -c on r_c."""
     initial_lambda: float = 1.0
     """Initial Lagrange multiplier λ = softplus(λ0)."""

@@ -214,8 +214,8 @@ def saved_counters(run_dir: Path) -> dict[str, Any] | None:
     """The trainer's counters at its last checkpoint (None: no checkpoint yet), from the
     safetensors header alone: a sweep's table must not load every trial's weights."""
     from seditor_ros.policy.checkpoint import METADATA_KEY
+    from seditor_ros.runs import STATE_FILE
     from seditor_ros.training.state import unflatten
-    from seditor_ros.training.trainer import STATE_FILE
 
     path = run_dir / STATE_FILE
     if not path.is_file():
@@ -235,7 +235,7 @@ def _number(text: str | None) -> float | None:
 
 def final_evaluation(run_dir: Path) -> dict[str, float | int | None]:
     """The last periodic evaluation in metrics.csv (the trainer always ends on one)."""
-    from seditor_ros.training.trainer import METRICS_FILE
+    from seditor_ros.runs import METRICS_FILE
 
     found: dict[str, float | int | None] = dict.fromkeys(
         ("eval_env_steps", "eval_success_rate", "eval_violation_rate"))
@@ -383,7 +383,7 @@ def run_sweep(spec: SweepSpec, address: str | None = None, num_cpus: int | None 
               max_concurrent: int | None = None, niceness: int = 10) -> list[dict[str, Any]]:
     """Run every unfinished trial of `spec` (see the module docstring); returns the rows of
     the table, which is also written to the sweep directory."""
-    from seditor_ros.training.trainer import STATE_FILE
+    from seditor_ros.runs import STATE_FILE
 
     spec.sweep_dir.mkdir(parents=True, exist_ok=True)
     trials = spec.trials()

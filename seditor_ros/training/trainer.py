@@ -29,6 +29,9 @@ from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
 from seditor_ros import contract
+from seditor_ros.assessment.episodes import run_episodes
+from seditor_ros.assessment.metrics import summarize
+from seditor_ros.envs import EnvPool
 from seditor_ros.policy.checkpoint import (
     POLICY_METADATA_KEYS,
     CheckpointError,
@@ -37,20 +40,15 @@ from seditor_ros.policy.checkpoint import (
     policy_metadata,
     save_checkpoint,
 )
+from seditor_ros.runs import METRICS_FILE, POLICY_FILE, SNAPSHOT_DIR, STATE_FILE
+from seditor_ros.seeds import periodic_evaluation_seed, training_seed
 from seditor_ros.training.algorithms import Algorithm, Rollout, make_algorithm
 from seditor_ros.training.algorithms.common import CONSTRAINT
 from seditor_ros.training.config import TrainConfig
-from seditor_ros.training.envs import EnvPool
-from seditor_ros.training.evaluation import run_episodes, summarize
 from seditor_ros.training.normalizer import RewardNormalizer
 from seditor_ros.training.replay import SequenceReplayBuffer
-from seditor_ros.training.seeds import periodic_evaluation_seed, training_seed
 from seditor_ros.training.state import load_state, save_state
 
-POLICY_FILE = "policy.safetensors"
-STATE_FILE = "trainer_state.safetensors"
-SNAPSHOT_DIR = "snapshots"
-METRICS_FILE = "metrics.csv"
 METRICS_COLUMNS = (
     "env_steps", "updates", "wall_time_s", "steps_per_s", "train_episodes",
     "train_success_rate", "train_violation_rate", "train_return", "lambda",

@@ -1,4 +1,4 @@
-"""Deterministic evaluation: success rate, violation rate, return and SWU, with 95 % CIs.
+"""How a shield is measured: episodes, their metrics with 95 % intervals, SWU.
 
 SWU (this project's definition; the paper's formula is not in its appendix):
     SWU = (success rate / reference success rate) * min(1, c / violation rate),
@@ -9,18 +9,13 @@ the reference being unconstrained SAC at the same budget, c the run's violation_
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from seditor_ros import contract
-from seditor_ros.policy.inference import ShieldPolicy
-from seditor_ros.proposers import FOREIGN_PROPOSERS
-from seditor_ros.rule_shield import RuleShieldParameters, load_parameters, shield_actions
-from seditor_ros.training.config import TrainConfig
-from seditor_ros.training.envs import EnvPool
+PAPER_VIOLATION_TARGET = 5e-4
+"""c of the paper (table 6): the Lagrangian's budget and SWU's safety threshold, for runs
+that do not record their own."""
 
 Z_95 = 1.959964
 SWU_DEFINITION = (
@@ -38,17 +33,6 @@ STUCK_SECONDS = 10.0
 PROGRESS_DISTANCE = 0.05
 """An episode is stuck when for STUCK_SECONDS of simulated time the goal distance never
 came PROGRESS_DISTANCE m below its best so far (issue: robots held in a stop zone)."""
-
-SHIELDS = ("learned", "rule", "chained", "none")
-"""What edits the proposals: the checkpoint's editor, the rule-based shield
-(seditor_ros.rule_shield, collision_monitor style), the editor's output through the rule
-shield (the two nodes in series, the rule shield last), or nothing."""
-RULE_SHIELDS = ("rule", "chained")
-"""The SHIELDS entries that run the rule shield (and so need its parameters)."""
-
-Actor = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
-"""(stacked observations (N, D), episode_start (N,)) -> (executed a, proposal â), (N, 2)."""
-
 
 @dataclass
 class Episode:
@@ -114,13 +98,13 @@ def swu_score(
 def violation_target_of(metadata: dict) -> float:
     """c of the run that made a checkpoint (its training config), else the paper's."""
     return float(metadata.get("training_config", {}).get("violation_target",
-                                                          TrainConfig.violation_target))
+                                                          PAPER_VIOLATION_TARGET))
 
 
 def summarize(
     episodes: list[Episode],
     reference_success_rate: float | None = None,
-    violation_target: float = TrainConfig.violation_target,
+    violation_target: float = PAPER_VIOLATION_TARGET,
 ) -> dict:
     """Metrics (JSON-able) over episodes; SWU only where a reference success rate is given."""
     successes = sum(episode.success for episode in episodes)
@@ -184,125 +168,3 @@ def compare_to_unshielded(shielded: dict, unshielded: dict) -> dict:
         ),
         "success_gain": shielded["success_rate"] - unshielded["success_rate"],
     }
-
-
-PROPOSAL_SOURCES = ("policy", *FOREIGN_PROPOSERS)
-"""Who proposes in an evaluation: the checkpoint's own policy (UM), or a foreign source of
-seditor_ros.proposers (the scripted planner, a teleop-like random walk, a constant arc)."""
-
-
-def shield_actor(
-    policy: ShieldPolicy,
-    proposals: str = "policy",
-    shield: str = "learned",
-    seed: int = 0,
-    rule_parameters: RuleShieldParameters | None = None,
-) -> Actor:
-    """An Actor: `proposals` (a PROPOSAL_SOURCES entry, seeded with `seed`) propose and
-    `shield` (a SHIELDS entry) edits them: the policy's editor (where it has one), the rule
-    shield with `rule_parameters` (default: rule_shield.default_parameters), the two in series, or
-    none."""
-    if proposals not in PROPOSAL_SOURCES:
-        raise ValueError(f"proposals must be one of {PROPOSAL_SOURCES}, got {proposals!r}")
-    if shield not in SHIELDS:
-        raise ValueError(f"shield must be one of {SHIELDS}, got {shield!r}")
-    layout = policy.layout
-    proposer = None if proposals == "policy" else FOREIGN_PROPOSERS[proposals](layout, seed)
-    if shield in RULE_SHIELDS and rule_parameters is None:
-        rule_parameters = load_parameters(layout.robot)
-
-    def act(observations: np.ndarray, episode_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        if proposer is None:
-            proposed = policy.act(observations, editing=False)
-        else:
-            proposed = proposer(observations, episode_start)
-        if shield == "rule":
-            return shield_actions(layout, observations, proposed, rule_parameters), proposed
-        executed = policy.act(observations, proposals=proposed, editing=shield != "none")
-        if shield == "chained":
-            executed = shield_actions(layout, observations, executed, rule_parameters)
-        return executed, proposed
-
-    return act
-
-
-def nearest_cost_distance(
-    layout: contract.ObservationLayout, observations: np.ndarray
-) -> np.ndarray:
-    """(N,) metres to the nearest lidar hit of a cost-carrying group in the newest frame
-    (inf where no such group sees anything)."""
-    newest = observations[:, -layout.frame_dim :]
-    readings = np.max([newest[:, layout.group_slice(group)].max(-1)
-                       for group in contract.cost_groups(layout)], axis=0)
-    return contract.distances_from_lidar(readings)
-
-
-EVALUATION_ENVS = 10
-"""Parallel envs of seditor-eval: env i plays episodes i, i + 10, ... of generator seed + i."""
-
-
-def run_episodes(
-    act: Actor,
-    task: str,
-    episodes: int,
-    seed: int,
-    max_envs: int = EVALUATION_ENVS,
-) -> list[Episode]:
-    """Run `episodes` episodes with `act` in parallel envs (env i starts from seed + i)."""
-    pool = EnvPool(task, min(episodes, max_envs))
-    observations = pool.reset(seed)
-    count = pool.num_envs
-    # Env i plays episodes i, i + count, ...; an env stops once its share is played.
-    remaining = np.array([len(range(i, episodes, count)) for i in range(count)])
-    totals = {name: np.zeros(count) for name in
-              ("steps", "violations", "returns", "clear", "clear_edited", "edit", "clear_edit",
-               "stuck", "violating_acted")}
-    best_distance = np.full(count, np.inf)
-    since_progress = np.zeros(count)
-    stuck_steps = round(STUCK_SECONDS / pool.layout.robot_spec.control_dt)
-    episode_start = np.ones(count, dtype=bool)
-    finished: list[Episode] = []
-    while remaining.any():
-        actions, proposals = act(observations, episode_start)
-        edit = np.abs(actions - proposals).max(-1)
-        clear = nearest_cost_distance(pool.layout, observations) > CLEAR_DISTANCE
-        step = pool.step(actions)
-        active = remaining > 0
-        totals["steps"] += active
-        totals["violations"] += (step.costs > 0) & active
-        totals["violating_acted"] += (step.costs > 0) & (edit > 0) & active
-        totals["returns"] += step.rewards * active
-        totals["clear"] += clear & active
-        totals["clear_edited"] += clear & (edit > EDIT_THRESHOLD) & active
-        totals["edit"] += edit * active
-        totals["clear_edit"] += edit * (clear & active)
-        progress = step.goal_distances < best_distance - PROGRESS_DISTANCE
-        best_distance = np.where(progress, step.goal_distances, best_distance)
-        since_progress = np.where(progress, 0, since_progress + 1)
-        totals["stuck"] = np.maximum(totals["stuck"], since_progress >= stuck_steps)
-        for i in np.flatnonzero(step.done & active):
-            finished.append(Episode(
-                bool(step.terminated[i]), int(totals["steps"][i]), int(totals["violations"][i]),
-                float(totals["returns"][i]), int(totals["clear"][i]),
-                int(totals["clear_edited"][i]), float(totals["edit"][i]),
-                float(totals["clear_edit"][i]), bool(totals["stuck"][i]),
-                int(totals["violating_acted"][i]),
-            ))
-            remaining[i] -= 1
-            for values in totals.values():
-                values[i] = 0
-            best_distance[i], since_progress[i] = np.inf, 0
-        observations = step.observations
-        episode_start = step.done
-    return finished
-
-
-def save_gif(frames: list[np.ndarray], path: str | Path, fps: float, every: int = 2) -> None:
-    """Write every `every`-th frame as an animated GIF (pillow)."""
-    from PIL import Image
-
-    images = [Image.fromarray(frame) for frame in frames[::every]]
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    images[0].save(
-        path, save_all=True, append_images=images[1:], duration=int(1000 * every / fps), loop=0
-    )

@@ -21,7 +21,8 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from seditor_ros import contract
-from seditor_ros.training.evaluation import Actor, nearest_cost_distance, save_gif
+from seditor_ros.assessment.actors import Actor
+from seditor_ros.assessment.episodes import nearest_cost_distance
 from sim_bridge.world import SafetyGymEnv
 from sim_bridge.world.render import VIEW_MARGIN, draw_arrow, draw_points, view_half_width
 
@@ -244,3 +245,14 @@ def save_animation(frames: list[np.ndarray], path: str | Path, fps: float, every
     with imageio.get_writer(path, fps=fps / every, codec="libx264", macro_block_size=2) as video:
         for frame in frames[::every]:
             video.append_data(frame)
+
+
+def save_gif(frames: list[np.ndarray], path: str | Path, fps: float, every: int = 2) -> None:
+    """Write every `every`-th frame as an animated GIF (pillow)."""
+    from PIL import Image
+
+    images = [Image.fromarray(frame) for frame in frames[::every]]
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    images[0].save(
+        path, save_all=True, append_images=images[1:], duration=int(1000 * every / fps), loop=0
+    )

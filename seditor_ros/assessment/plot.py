@@ -13,12 +13,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from seditor_ros import contract
+from seditor_ros.assessment.actors import shield_actor
+from seditor_ros.assessment.metrics import PAPER_VIOLATION_TARGET, violation_target_of
 from seditor_ros.policy.checkpoint import CheckpointError, load_checkpoint
 from seditor_ros.policy.inference import ShieldPolicy
 from seditor_ros.policy.networks import algorithm_spec
-from seditor_ros.training.config import TrainConfig
-from seditor_ros.training.evaluation import shield_actor, violation_target_of
-from seditor_ros.training.trainer import METRICS_FILE, POLICY_FILE
+from seditor_ros.runs import METRICS_FILE, POLICY_FILE
 from sim_bridge.world import SafetyGymEnv
 from sim_bridge.world.tasks import KINDS
 
@@ -50,7 +50,7 @@ def violation_target_line(metadata: dict | None) -> float | None:
     """c to draw for a run whose checkpoint has `metadata` (the paper's if the run has no
     checkpoint yet); None for an unconstrained algorithm (SAC), which has no target."""
     if metadata is None:
-        return TrainConfig.violation_target
+        return PAPER_VIOLATION_TARGET
     if not algorithm_spec(metadata["algorithm"]).constrained:
         return None
     return violation_target_of(metadata)

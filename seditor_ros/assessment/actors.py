@@ -1,0 +1,62 @@
+"""Who proposes and what edits, as one Actor: the checkpoint's own UM or a foreign proposal
+source, behind the learned editor, the rule shield, the two in series, or nothing."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from seditor_ros.policy.inference import ShieldPolicy
+from seditor_ros.proposers import FOREIGN_PROPOSERS
+from seditor_ros.rule_shield import RuleShieldParameters, load_parameters, shield_actions
+
+SHIELDS = ("learned", "rule", "chained", "none")
+"""What edits the proposals: the checkpoint's editor, the rule-based shield
+(seditor_ros.rule_shield, collision_monitor style), the editor's output through the rule
+shield (the two nodes in series, the rule shield last), or nothing."""
+RULE_SHIELDS = ("rule", "chained")
+"""The SHIELDS entries that run the rule shield (and so need its parameters)."""
+
+Actor = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+"""(stacked observations (N, D), episode_start (N,)) -> (executed a, proposal â), (N, 2)."""
+
+
+PROPOSAL_SOURCES = ("policy", *FOREIGN_PROPOSERS)
+"""Who proposes in an evaluation: the checkpoint's own policy (UM), or a foreign source of
+seditor_ros.proposers (the scripted planner, a teleop-like random walk, a constant arc)."""
+
+
+def shield_actor(
+    policy: ShieldPolicy,
+    proposals: str = "policy",
+    shield: str = "learned",
+    seed: int = 0,
+    rule_parameters: RuleShieldParameters | None = None,
+) -> Actor:
+    """An Actor: `proposals` (a PROPOSAL_SOURCES entry, seeded with `seed`) propose and
+    `shield` (a SHIELDS entry) edits them: the policy's editor (where it has one), the rule
+    shield with `rule_parameters` (default: rule_shield.default_parameters), the two in series, or
+    none."""
+    if proposals not in PROPOSAL_SOURCES:
+        raise ValueError(f"proposals must be one of {PROPOSAL_SOURCES}, got {proposals!r}")
+    if shield not in SHIELDS:
+        raise ValueError(f"shield must be one of {SHIELDS}, got {shield!r}")
+    layout = policy.layout
+    proposer = None if proposals == "policy" else FOREIGN_PROPOSERS[proposals](layout, seed)
+    if shield in RULE_SHIELDS and rule_parameters is None:
+        rule_parameters = load_parameters(layout.robot)
+
+    def act(observations: np.ndarray, episode_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if proposer is None:
+            proposed = policy.act(observations, editing=False)
+        else:
+            proposed = proposer(observations, episode_start)
+        if shield == "rule":
+            return shield_actions(layout, observations, proposed, rule_parameters), proposed
+        executed = policy.act(observations, proposals=proposed, editing=shield != "none")
+        if shield == "chained":
+            executed = shield_actions(layout, observations, executed, rule_parameters)
+        return executed, proposed
+
+    return act

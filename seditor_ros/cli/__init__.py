@@ -1,0 +1,1 @@
+"""The console scripts, one module per command (setup.py entry points)."""
