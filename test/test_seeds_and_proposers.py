@@ -79,3 +79,30 @@ def test_every_foreign_source_proposes_valid_actions() -> None:
     planner = FOREIGN_PROPOSERS["planner"](LAYOUT, 0)
     np.testing.assert_array_equal(planner(observations, np.ones(5, bool)),
                                   goal_seeking_action(LAYOUT, observations))
+
+
+def test_held_out_blocks_are_claimed_once_each_lowest_fresh_first(tmp_path) -> None:
+    registry = tmp_path / "blocks.json"
+    assert seeds.block_uses(registry) == []
+    first = seeds.claim_fresh_block("report A", registry)
+    second = seeds.claim_fresh_block("report B", registry)
+    assert (first.block, second.block) == (0, 1) and second.seed == 20_010
+    assert [use.report for use in seeds.block_uses(registry)] == ["report A", "report B"]
+    for block in (0, 1, 999):
+        assert seeds.held_out_block(seeds.block_seed(block)) == block
+        assert seeds.held_out_block(seeds.block_seed(block) + 9) == block
+    assert seeds.held_out_block(seeds.SCREENING_SEED) is None
+    with pytest.raises(ValueError, match=r"0 \.\. 999"):
+        seeds.block_seed(1000)
+
+
+def test_the_committed_registry_records_the_blocks_reports_have_used() -> None:
+    used = [use.block for use in seeds.block_uses()]
+    assert used[:2] == [0, 1] and len(used) == len(set(used))
+
+
+def test_an_evaluation_on_a_block_seed_stays_inside_the_block() -> None:
+    from seditor_ros.assessment.episodes import EVALUATION_ENVS
+
+    assert EVALUATION_ENVS == seeds.BLOCK_GENERATORS
+    assert set(seeds.seed_spaces(0)["held_out"]).isdisjoint(seeds.seed_spaces(0)["screening"])

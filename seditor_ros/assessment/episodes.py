@@ -14,6 +14,7 @@ from seditor_ros.assessment.metrics import (
     Episode,
 )
 from seditor_ros.envs import EnvPool
+from seditor_ros.seeds import BLOCK_GENERATORS
 
 
 def nearest_cost_distance(
@@ -27,8 +28,9 @@ def nearest_cost_distance(
     return contract.distances_from_lidar(readings)
 
 
-EVALUATION_ENVS = 10
-"""Parallel envs of seditor-eval: env i plays episodes i, i + 10, ... of generator seed + i."""
+EVALUATION_ENVS = BLOCK_GENERATORS
+"""Parallel envs of seditor-eval: env i plays episodes i, i + 10, ... of generator seed + i,
+so an evaluation on a held-out seed stays inside one held-out block (seeds)."""
 
 
 def run_episodes(
