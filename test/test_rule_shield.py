@@ -6,8 +6,18 @@ import math
 import numpy as np
 import pytest
 
-from seditor_ros.contract import layout_for_task
-from seditor_ros.rule_shield import load_parameters, obstacle_points, shield_actions
+from seditor_ros.contract import ROBOTS, layout_for_task
+from seditor_ros.rule_shield import (
+    NO_LIMIT,
+    Approach,
+    Slowdown,
+    Stop,
+    Twist,
+    load_parameters,
+    obstacle_points,
+    shield_actions,
+    zones,
+)
 
 LAYOUT = layout_for_task("PointGoal1")
 PARAMETERS = load_parameters("point")
@@ -48,7 +58,8 @@ def test_obstacle_points_are_the_newest_frames_cost_group_hits() -> None:
         observation(("vases", LEFT, 0.4), ("goal", AHEAD, 0.5)),  # the goal carries no cost
         observation(("hazards", AHEAD, 0.3), frame=0),  # the oldest frame is not read
     ])
-    points, hit = obstacle_points(LAYOUT, obs)
+    obstacles = obstacle_points(LAYOUT, obs)
+    points, hit = obstacles.points, obstacles.hit
     assert points.shape == (2, 128, 2) and hit.sum(axis=1).tolist() == [1, 0]
     # COST_GROUPS order: hazards' 64 rays, then the vases'.
     assert points[0, 64 + LEFT] == pytest.approx([0.0, 0.4], abs=1e-6)
@@ -116,3 +127,48 @@ def test_no_obstacle_is_identity_and_output_is_float32_in_range() -> None:
     actions = shield_actions(LAYOUT, obs, np.full((10, 2), 3.0), PARAMETERS)
     assert actions.dtype == np.float32 and actions.min() >= -1.0 and actions.max() <= 1.0
     assert actions[3].tolist() == [0.0, 0.0] and actions[4].tolist() == [1.0, 1.0]
+
+
+def random_observations(rng: np.random.Generator, n: int) -> np.ndarray:
+    """(n, D) stacked observations with a few lidar hits 0..1.5 m away, anywhere."""
+    obs = np.zeros((n, LAYOUT.stacked_dim), dtype=np.float32)
+    for row in obs:
+        columns = rng.integers(0, LAYOUT.stacked_dim, size=rng.integers(0, 12))
+        row[columns] = np.exp(-rng.uniform(0.0, 1.5, size=len(columns)))
+    return obs
+
+
+def test_zones_count_the_points_inside_their_circles() -> None:
+    rng = np.random.default_rng(1)
+    obstacles = obstacle_points(LAYOUT, random_observations(rng, 50))
+    stop, slowdown, footprint = zones(PARAMETERS)
+    assert [type(zone.action) for zone in (stop, slowdown, footprint)] == [Stop, Slowdown,
+                                                                           Approach]
+    assert (stop.radius, slowdown.radius, footprint.radius) == (0.2, 0.5, 0.17)
+    centres = rng.uniform(-0.5, 0.5, size=(50, 3, 2))
+    distances = np.linalg.norm(obstacles.points[:, None] - centres[:, :, None], axis=-1)
+    expected = np.count_nonzero(obstacles.hit[:, None] & (distances <= 0.5), axis=-1)
+    assert np.array_equal(slowdown.points_inside(obstacles, centres), expected)
+    around_robot = np.linalg.norm(obstacles.points, axis=-1) <= 0.5
+    assert np.array_equal(slowdown.points_inside(obstacles),
+                          np.count_nonzero(obstacles.hit & around_robot, axis=-1))
+    assert np.array_equal(slowdown.triggered(obstacles), slowdown.points_inside(obstacles) >= 1)
+
+
+def test_the_most_restrictive_action_wins() -> None:
+    rng = np.random.default_rng(2)
+    obs = random_observations(rng, 200)
+    proposals = rng.uniform(-1.0, 1.0, size=(200, 2))
+    obstacles = obstacle_points(LAYOUT, obs)
+    spec = ROBOTS["point"]
+    twist = Twist(proposals[:, 0] * spec.v_max, proposals[:, 1] * spec.omega_max)
+    scales = np.array([zone.action.scale(zone, obstacles, twist) for zone in zones(PARAMETERS)])
+    stop, slowdown, approach = scales
+    assert set(np.unique(stop)) <= {0.0, NO_LIMIT} and 0.0 in stop
+    assert set(np.unique(slowdown)) <= {0.5, NO_LIMIT} and 0.5 in slowdown
+    acting = approach[approach != NO_LIMIT]
+    assert len(acting) and ((acting >= 0.0) & (acting <= 1.0)).all()
+    factor = np.where(scales.min(axis=0) == NO_LIMIT, 1.0, scales.min(axis=0))
+    actions = shield_actions(LAYOUT, obs, proposals, PARAMETERS)
+    assert actions == pytest.approx(proposals * factor[:, None], abs=1e-6)
+    assert (actions[stop == 0.0] == 0.0).all()
