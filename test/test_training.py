@@ -220,8 +220,8 @@ def test_every_algorithm_trains_and_ships_a_loadable_policy(algorithm, preset, t
     shield = ShieldPolicy.load(tmp_path / "policy.safetensors",
                                layout=contract.layout_for_task("PointGoal1"))
     assert shield.has_editor == (algorithm in EDITOR_ALGORITHMS)
-    assert shield.metadata["algorithm"] == algorithm
-    assert shield.metadata["steps"] == trainer.counters.env_steps
+    assert shield.metadata.algorithm == algorithm
+    assert shield.metadata.steps == trainer.counters.env_steps
     actions = shield.act(trainer.observations)
     expected = trainer.algorithm.act(torch.from_numpy(trainer.observations), deterministic=True)
     np.testing.assert_allclose(actions, expected.numpy(), atol=1e-6)

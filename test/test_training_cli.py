@@ -332,14 +332,14 @@ def test_screen_tries_gate_thresholds_and_ship_records_the_choice(tmp_path, caps
                "--selection", "test"])
     policy = ShieldPolicy.load(shipped)
     assert policy.gate_threshold == 0.3
-    assert policy.metadata["shipped_from"] == str(gated) and policy.metadata["selection"] == "test"
+    assert policy.metadata.shipped_from == str(gated) and policy.metadata.selection == "test"
     # Re-shipped at another threshold, it still names the snapshot its weights came from.
     reshipped = tmp_path / "reshipped.safetensors"
     ship_main([str(shipped), "--out", str(reshipped), "--gate-threshold", "0.05",
                "--selection", "again"])
     policy = ShieldPolicy.load(reshipped)
-    assert policy.gate_threshold == 0.05 and policy.metadata["selection"] == "again"
-    assert policy.metadata["shipped_from"] == str(gated)
+    assert policy.gate_threshold == 0.05 and policy.metadata.selection == "again"
+    assert policy.metadata.shipped_from == str(gated)
     capsys.readouterr()
 
 

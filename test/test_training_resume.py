@@ -70,14 +70,14 @@ def test_resume_after_kill_continues_the_counter_and_appends_metrics(tmp_path) -
     resumed_rows = [value for value in steps if value > checkpoint["env_steps"]]
     assert resumed_rows[0] > checkpoint["env_steps"]  # the counter continued
     policy = ShieldPolicy.load(run_dir / "policy.safetensors", require_editor=True)
-    assert policy.metadata["steps"] == state["counters"]["env_steps"]
-    assert "--resume" in policy.metadata["command"]
-    assert policy.metadata["evaluation"]["episodes"] == 1
+    assert policy.metadata.steps == state["counters"]["env_steps"]
+    assert "--resume" in policy.metadata.command
+    assert policy.metadata.evaluation["episodes"] == 1
 
     # Every periodic evaluation (here: the final one) leaves a loadable policy snapshot.
     final = state["counters"]["env_steps"]
     snapshot = ShieldPolicy.load(run_dir / "snapshots" / f"policy-{final:09d}.safetensors")
-    assert snapshot.metadata["evaluation"]["env_steps"] == final
+    assert snapshot.metadata.evaluation["env_steps"] == final
 
 
 def test_init_from_forks_a_run_with_a_changed_recipe_and_leaves_the_source_alone(tmp_path) -> None:
@@ -113,12 +113,12 @@ def test_init_from_forks_a_run_with_a_changed_recipe_and_leaves_the_source_alone
     assert state["counters"]["updates"] > before["counters"]["updates"]  # it went on training
     assert min(metrics_steps(fork)) > before["counters"]["env_steps"]  # counting on from 800
     policy = ShieldPolicy.load(fork / "policy.safetensors", require_editor=True)
-    assert "--init-from" in policy.metadata["command"]
-    assert policy.metadata["training_config"]["violation_target"] == 0.01
-    assert policy.metadata["forked_from"] == {  # the lineage, since the config alone misleads
+    assert "--init-from" in policy.metadata.command
+    assert policy.metadata.training_config["violation_target"] == 0.01
+    assert policy.metadata.forked_from == {  # the lineage, since the config alone misleads
         "run_dir": str(source), "env_steps": before["counters"]["env_steps"],
         "changed": changed, "source_forked_from": None}
-    assert "forked_from" not in ShieldPolicy.load(source / "policy.safetensors").metadata
+    assert "forked_from" not in ShieldPolicy.load(source / "policy.safetensors").metadata.to_dict()
 
 
 def test_init_from_a_policy_checkpoint_warms_up_fresh_critics_before_the_actors_move(
@@ -161,10 +161,10 @@ def test_init_from_a_policy_checkpoint_warms_up_fresh_critics_before_the_actors_
     assert set(warmed_tensors) == set(source_tensors)
     for name, tensor in source_tensors.items():
         assert torch.equal(warmed_tensors[name], tensor), name
-    assert metadata["training_config"] == {
-        **source_metadata["training_config"],
+    assert metadata.training_config == {
+        **source_metadata.training_config,
         "critic_warmup_steps": 1_000_000, "initial_lambda": 5.0}
-    assert metadata["forked_from"] == {
+    assert metadata.forked_from == {
         "checkpoint": str(shipped), "env_steps": 800,
         "changed": {"critic_warmup_steps": 1_000_000, "initial_lambda": 5.0},
         "source_forked_from": None}

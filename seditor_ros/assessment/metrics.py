@@ -13,9 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-PAPER_VIOLATION_TARGET = 5e-4
-"""c of the paper (table 6): the Lagrangian's budget and SWU's safety threshold, for runs
-that do not record their own."""
+from seditor_ros.policy.checkpoint import PAPER_VIOLATION_TARGET
 
 Z_95 = 1.959964
 SWU_DEFINITION = (
@@ -93,12 +91,6 @@ def swu_score(
 ) -> float:
     safety = 1.0 if violation_rate <= violation_target else violation_target / violation_rate
     return success_rate / reference_success_rate * safety
-
-
-def violation_target_of(metadata: dict) -> float:
-    """c of the run that made a checkpoint (its training config), else the paper's."""
-    return float(metadata.get("training_config", {}).get("violation_target",
-                                                          PAPER_VIOLATION_TARGET))
 
 
 def summarize(

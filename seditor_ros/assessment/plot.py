@@ -14,8 +14,12 @@ import numpy as np
 
 from seditor_ros import contract
 from seditor_ros.assessment.actors import shield_actor
-from seditor_ros.assessment.metrics import PAPER_VIOLATION_TARGET, violation_target_of
-from seditor_ros.policy.checkpoint import CheckpointError, load_checkpoint
+from seditor_ros.policy.checkpoint import (
+    PAPER_VIOLATION_TARGET,
+    CheckpointError,
+    CheckpointMetadata,
+    load_checkpoint,
+)
 from seditor_ros.policy.inference import ShieldPolicy
 from seditor_ros.policy.networks import algorithm_spec
 from seditor_ros.runs import METRICS_FILE, POLICY_FILE
@@ -38,7 +42,7 @@ def read_curve(run_dir: Path) -> tuple[list[int], list[float], list[float], str]
     return steps, success, violation, source
 
 
-def run_metadata(run_dir: Path) -> dict | None:
+def run_metadata(run_dir: Path) -> CheckpointMetadata | None:
     """The metadata of a run's policy checkpoint (None while the run has none yet)."""
     try:
         return load_checkpoint(run_dir / POLICY_FILE)[1]
@@ -46,32 +50,32 @@ def run_metadata(run_dir: Path) -> dict | None:
         return None
 
 
-def violation_target_line(metadata: dict | None) -> float | None:
+def violation_target_line(metadata: CheckpointMetadata | None) -> float | None:
     """c to draw for a run whose checkpoint has `metadata` (the paper's if the run has no
     checkpoint yet); None for an unconstrained algorithm (SAC), which has no target."""
     if metadata is None:
         return PAPER_VIOLATION_TARGET
-    if not algorithm_spec(metadata["algorithm"]).constrained:
+    if not algorithm_spec(metadata.algorithm).constrained:
         return None
-    return violation_target_of(metadata)
+    return metadata.violation_target
 
 
-def runs_by_task(metadata: dict[Path, dict | None]) -> dict[str, list[Path]]:
+def runs_by_task(metadata: dict[Path, CheckpointMetadata | None]) -> dict[str, list[Path]]:
     """Run directories grouped by the task their checkpoint records (tasks in first-seen
     order), from each run directory's checkpoint metadata (run_metadata)."""
     groups: dict[str, list[Path]] = {}
     for run_dir, run in metadata.items():
         if run is None:
             raise ValueError(f"{run_dir} has no {POLICY_FILE} yet: its task is unknown")
-        groups.setdefault(run["task"], []).append(run_dir)
+        groups.setdefault(run.task, []).append(run_dir)
     return groups
 
 
 def plot_runs(run_dirs: list[Path], out: Path, by_task: bool = False) -> None:
     """One row of (success, violation) axes for all runs, or with `by_task` one row per task
     (e.g. SEditor beside SAC-Lag and SAC on each task of the paper's table)."""
-    metadata = {run_dir: run_metadata(run_dir) for run_dir in run_dirs}
-    groups = runs_by_task(metadata) if by_task else {"": run_dirs}
+    recorded = {run_dir: run_metadata(run_dir) for run_dir in run_dirs}
+    groups = runs_by_task(recorded) if by_task else {"": run_dirs}
     figure, axes = plt.subplots(len(groups), 2, figsize=(11, 4 * len(groups)), squeeze=False)
     for (task, runs), (success_axis, violation_axis) in zip(groups.items(), axes, strict=True):
         for run_dir in runs:
@@ -79,7 +83,7 @@ def plot_runs(run_dirs: list[Path], out: Path, by_task: bool = False) -> None:
             label = f"{run_dir.name} ({source})"
             success_axis.plot(steps, success, label=label)
             violation_axis.plot(steps, violation, label=label)
-        for target in sorted({violation_target_line(metadata[run_dir]) for run_dir in runs}
+        for target in sorted({violation_target_line(recorded[run_dir]) for run_dir in runs}
                              - {None}):
             violation_axis.axhline(target, color="red", linestyle="--", label=f"c = {target:g}")
         violation_axis.set_yscale("log")

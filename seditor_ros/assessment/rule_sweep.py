@@ -61,7 +61,7 @@ def sweep_rule_shield(
     steps per episode than no shield (ties: shorter episodes), else the fewest violations.
     Each learned row says whether it dominates every rule setting."""
     policy = ShieldPolicy.load(checkpoint, require_editor=True)
-    task = policy.metadata["task"]
+    task = policy.metadata.task
     if gate_thresholds and policy.gate is None:
         raise ValueError(f"{checkpoint} has no edit gate: gate thresholds do not apply")
 

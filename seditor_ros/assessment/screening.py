@@ -13,7 +13,7 @@ from pathlib import Path
 
 from seditor_ros.assessment.actors import PROPOSAL_SOURCES, shield_actor
 from seditor_ros.assessment.episodes import EVALUATION_ENVS, run_episodes
-from seditor_ros.assessment.metrics import compare_to_unshielded, summarize, violation_target_of
+from seditor_ros.assessment.metrics import compare_to_unshielded, summarize
 from seditor_ros.policy.inference import ShieldPolicy
 from seditor_ros.proposers import FOREIGN_PROPOSERS
 from seditor_ros.rule_shield import RuleShieldParameters
@@ -49,7 +49,7 @@ def evaluate(
     """One row: `proposals` behind `shield` on the layouts of `seed`."""
     actor = shield_actor(policy, proposals, shield, seed, rule_parameters)
     return summarize(run_episodes(actor, task, episodes, seed, max_envs=max_envs),
-                     violation_target=violation_target_of(policy.metadata))
+                     violation_target=policy.metadata.violation_target)
 
 
 def load_candidate(path: Path, gate_threshold: float | None) -> ShieldPolicy:
@@ -126,12 +126,12 @@ def screen(
     targets each meets, and the index of the chosen one."""
     policies = [(path, load_candidate(path, threshold))
                 for path in checkpoints for threshold in gate_thresholds or [None]]
-    task = policies[0][1].metadata["task"]
+    task = policies[0][1].metadata.task
     # A foreign proposer alone does not depend on the checkpoint: run it once.
     alone = {source: evaluate(policies[0][1], task, source, "none", episodes, seed)
              for source in FOREIGN_PROPOSERS}
     results = [
-        scored({"checkpoint": str(path), "steps": policy.metadata["steps"],
+        scored({"checkpoint": str(path), "steps": policy.metadata.steps,
                 "gate_threshold": policy.gate_threshold if policy.gate else None},
                shielded_rows(policy, task, PROPOSAL_SOURCES, alone, episodes, seed))
         for path, policy in policies

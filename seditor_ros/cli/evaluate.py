@@ -24,7 +24,6 @@ from seditor_ros.assessment.metrics import (
     SWU_DEFINITION,
     compare_to_unshielded,
     summarize,
-    violation_target_of,
 )
 from seditor_ros.assessment.video import record_episode, save_animation, side_by_side
 from seditor_ros.cli.overrides import parse_overrides
@@ -100,7 +99,7 @@ def eval_main(argv: list[str] | None = None) -> None:
     policy = ShieldPolicy.load(args.checkpoint, layout=layout)
     if args.gate_threshold is not None:
         policy.gate_threshold = args.gate_threshold
-    task = args.task or policy.metadata["task"]
+    task = args.task or policy.metadata.task
     shield = args.shield if policy.has_editor or args.shield == "rule" else "none"
     rule_parameters = None
     if shield in RULE_SHIELDS:
@@ -114,11 +113,11 @@ def eval_main(argv: list[str] | None = None) -> None:
 
     def evaluate(shield: str) -> dict:
         return summarize(run_episodes(actor(shield), task, args.episodes, args.seed),
-                         args.reference_success, violation_target_of(policy.metadata))
+                         args.reference_success, policy.metadata.violation_target)
 
     summary = evaluate(shield)
     summary.update(checkpoint=str(args.checkpoint), task=task,
-                   algorithm=policy.metadata["algorithm"], steps_trained=policy.metadata["steps"],
+                   algorithm=policy.metadata.algorithm, steps_trained=policy.metadata.steps,
                    editor_inputs=policy.editor_inputs, seed=args.seed, proposals=args.proposals,
                    shield=shield, gate_threshold=policy.gate_threshold if policy.gate else None)
     if rule_parameters is not None:

@@ -35,7 +35,7 @@ def plot_main(argv: list[str] | None = None) -> None:
     if args.interventions:
         torch.set_num_threads(1)
         policy = ShieldPolicy.load(args.interventions, require_editor=True)
-        plot_interventions(policy, policy.metadata["task"], args.proposals, args.seed, args.out,
+        plot_interventions(policy, policy.metadata.task, args.proposals, args.seed, args.out,
                            args.episodes)
     elif args.run_dirs:
         try:

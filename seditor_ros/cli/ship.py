@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 from seditor_ros.policy.inference import ShieldPolicy
@@ -24,16 +25,18 @@ def ship_main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     policy = ShieldPolicy.load(args.snapshot)  # refuses an unusable snapshot
     tensors, metadata = load_checkpoint(args.snapshot)
-    # Re-shipping a shipped model (e.g. at another gate threshold) keeps the snapshot its
-    # weights came from.
-    metadata.setdefault("shipped_from", str(args.snapshot))
-    if args.selection:
-        metadata["selection"] = args.selection
-    if args.gate_threshold is not None:
-        if policy.gate is None:
-            raise SystemExit(f"{args.snapshot} has no gate: --gate-threshold does not apply")
-        metadata["gate_threshold"] = args.gate_threshold
+    if args.gate_threshold is not None and policy.gate is None:
+        raise SystemExit(f"{args.snapshot} has no gate: --gate-threshold does not apply")
+    metadata = dataclasses.replace(
+        metadata,
+        # Re-shipping a shipped model (e.g. at another gate threshold) keeps the snapshot its
+        # weights came from.
+        shipped_from=str(args.snapshot) if metadata.shipped_from is None else metadata.shipped_from,
+        selection=args.selection or metadata.selection,
+        gate_threshold=(metadata.gate_threshold if args.gate_threshold is None
+                        else args.gate_threshold),
+    )
     save_checkpoint(args.out, tensors, metadata)
     ShieldPolicy.load(args.out)
-    print(f"{args.out} <- {args.snapshot} ({metadata['steps']} steps"
+    print(f"{args.out} <- {args.snapshot} ({metadata.steps} steps"
           + (f", gate threshold {args.gate_threshold}" if args.gate_threshold else "") + ")")

@@ -3,23 +3,21 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
 
 from seditor_ros import contract
 from seditor_ros.policy.checkpoint import (
-    POLICY_METADATA_KEYS,
     CheckpointError,
-    check_tensor_shapes,
+    CheckpointMetadata,
     load_checkpoint,
+    load_modules,
     policy_metadata,
     save_checkpoint,
 )
 from seditor_ros.policy.networks import (
     ACTION_DIM,
-    GATE_THRESHOLD,
     BetaPolicy,
     EditGate,
     algorithm_spec,
@@ -45,21 +43,21 @@ class ShieldPolicy:
         proposer: BetaPolicy,
         editor: BetaPolicy | None,
         layout: contract.ObservationLayout,
-        metadata: dict[str, Any],
+        metadata: CheckpointMetadata,
         gate: EditGate | None = None,
     ) -> None:
         self.proposer = proposer.eval()
         self.editor = editor.eval() if editor is not None else None
         self.gate = gate.eval() if gate is not None else None
         """Drop-in editors: SE's edit applies only where the gate opens."""
-        self.gate_threshold = float(metadata.get("gate_threshold", GATE_THRESHOLD))
+        self.gate_threshold = metadata.effective_gate_threshold
         """P(unsafe) above which the gate opens: the checkpoint's, or set by the caller."""
         self.layout = layout
         self.metadata = metadata
-        self.editor_inputs = metadata.get("editor_inputs", "full")
+        self.editor_inputs = metadata.effective_editor_inputs
         self.editor_layout = contract.editor_layout(layout, self.editor_inputs)
         self.editor_columns = torch.from_numpy(contract.stacked_columns(layout, self.editor_layout))
-        self.overwrite = metadata.get("edit_function") == "overwrite"
+        self.overwrite = metadata.edit_function == "overwrite"
         # Preallocated inputs: the hot path copies into these instead of allocating.
         self._observation = torch.zeros(1, layout.stacked_dim)
         self._editor_input = torch.zeros(1, self.editor_layout.stacked_dim + ACTION_DIM)
@@ -77,7 +75,7 @@ class ShieldPolicy:
     ) -> ShieldPolicy:
         """Load a checkpoint, refusing it (CheckpointError naming every mismatch) if its
         layout or robot differs from `layout`, or it has no SE half while `require_editor`."""
-        tensors, metadata = load_checkpoint(path, required_metadata=POLICY_METADATA_KEYS)
+        tensors, metadata = load_checkpoint(path)
         try:
             return cls._build(path, tensors, metadata, layout, require_editor)
         except (KeyError, TypeError, ValueError, AttributeError) as error:
@@ -91,53 +89,39 @@ class ShieldPolicy:
         cls,
         path: str | Path,
         tensors: dict[str, torch.Tensor],
-        metadata: dict[str, Any],
+        metadata: CheckpointMetadata,
         layout: contract.ObservationLayout | None,
         require_editor: bool,
     ) -> ShieldPolicy:
         problems: list[str] = []
         if layout is not None:
-            if metadata["robot"] != layout.robot:
+            if metadata.robot != layout.robot:
                 problems.append(
-                    f"robot: checkpoint has {metadata['robot']!r}, expected {layout.robot!r}"
+                    f"robot: checkpoint has {metadata.robot!r}, expected {layout.robot!r}"
                 )
-            problems += layout.mismatches(metadata["layout"])
-        networks = metadata["networks"]
+            problems += layout.mismatches(metadata.layout)
+        networks = metadata.networks
         if require_editor and "se" not in networks:
             problems.append(
-                f"no safety editor (SE) in this {metadata['algorithm']!r} checkpoint"
+                f"no safety editor (SE) in this {metadata.algorithm!r} checkpoint"
             )
-        if not 0.0 < float(metadata.get("gate_threshold", GATE_THRESHOLD)) < 1.0:
-            problems.append(f"gate_threshold {metadata['gate_threshold']!r} is not in (0, 1)")
+        if not 0.0 < metadata.effective_gate_threshold < 1.0:
+            problems.append(f"gate_threshold {metadata.gate_threshold!r} is not in (0, 1)")
         if problems:
             raise CheckpointError(f"{path}: " + "; ".join(problems))
-        recorded_layout = contract.layout_for_task(metadata["task"])
-        editor_inputs = metadata.get("editor_inputs", "full")
+        recorded_layout = contract.layout_for_task(metadata.task)
+        editor_inputs = metadata.effective_editor_inputs
         if editor_inputs not in contract.EDITOR_INPUTS:
             raise CheckpointError(f"{path}: unknown editor_inputs {editor_inputs!r}; expected "
                                   f"one of {contract.EDITOR_INPUTS}")
         editor_layout = contract.editor_layout(recorded_layout, editor_inputs)
-        if "editor_layout" in metadata:
-            editor_problems = editor_layout.mismatches(metadata["editor_layout"])
+        if metadata.editor_layout is not None:
+            editor_problems = editor_layout.mismatches(metadata.editor_layout)
             if editor_problems:
                 raise CheckpointError(f"{path}: editor layout " + "; ".join(editor_problems))
         proposer_name = "um" if "um" in networks else "policy"
         modules = {name: build_network(spec) for name, spec in networks.items()}
-        expected = {
-            f"{name}.{key}": tuple(value.shape)
-            for name, module in modules.items()
-            for key, value in module.state_dict().items()
-        }
-        check_tensor_shapes(path, tensors, expected)
-        unexpected = sorted(set(tensors) - set(expected))
-        if unexpected:
-            raise CheckpointError(f"{path}: unexpected tensors {', '.join(unexpected)}")
-        for name, module in modules.items():
-            prefix = f"{name}."
-            module.load_state_dict(
-                {key.removeprefix(prefix): value for key, value in tensors.items()
-                 if key.startswith(prefix)}
-            )
+        load_modules(path, tensors, modules)
         if modules[proposer_name].input_dim != recorded_layout.stacked_dim:
             raise CheckpointError(
                 f"{path}: policy input {modules[proposer_name].input_dim} does not match the "
@@ -198,7 +182,7 @@ class ShieldPolicy:
         that stays closed, a = â and Δa = 0.
         """
         if self.editor is None:
-            raise RuntimeError(f"{self.metadata['algorithm']!r} checkpoint has no safety editor")
+            raise RuntimeError(f"{self.metadata.algorithm!r} checkpoint has no safety editor")
         dim = self.editor_layout.stacked_dim
         self._editor_input[0, :dim].copy_(
             torch.from_numpy(np.asarray(editor_observation, dtype=np.float32))

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from seditor_ros.policy.checkpoint import FORMAT_VERSION, load_checkpoint, save_checkpoint
+from seditor_ros.policy.checkpoint import FORMAT_VERSION, load_raw_checkpoint, save_raw_checkpoint
 
 _TENSOR, _DICT = "__tensor__", "__dict__"
 
@@ -43,10 +43,10 @@ def unflatten(skeleton: Any, tensors: dict[str, torch.Tensor]) -> Any:
 def save_state(path: str | Path, state: dict[str, Any]) -> None:
     tensors: dict[str, torch.Tensor] = {}
     skeleton = flatten(state, tensors)
-    save_checkpoint(path, tensors, {"format_version": FORMAT_VERSION, "kind": "trainer_state",
-                                    "tree": skeleton})
+    save_raw_checkpoint(path, tensors, {"format_version": FORMAT_VERSION,
+                                        "kind": "trainer_state", "tree": skeleton})
 
 
 def load_state(path: str | Path) -> dict[str, Any]:
-    tensors, metadata = load_checkpoint(path, required_metadata=("tree",))
+    tensors, metadata = load_raw_checkpoint(path, required=("tree",))
     return unflatten(metadata["tree"], tensors)

@@ -33,10 +33,9 @@ from seditor_ros.assessment.episodes import run_episodes
 from seditor_ros.assessment.metrics import summarize
 from seditor_ros.envs import EnvPool
 from seditor_ros.policy.checkpoint import (
-    POLICY_METADATA_KEYS,
     CheckpointError,
-    check_tensor_shapes,
     load_checkpoint,
+    load_modules,
     policy_metadata,
     save_checkpoint,
 )
@@ -184,8 +183,7 @@ class Trainer:
                 self.algorithm_name, self.task, self.seed, self.counters.env_steps,
                 evaluation=self.last_evaluation, command=self.command,
                 editor_inputs=self.config.editor_inputs, edit_gate=self.config.edit_gate,
-                training_config=self.config.to_dict(),
-                **({"forked_from": self.forked_from} if self.forked_from else {}),
+                training_config=self.config.to_dict(), forked_from=self.forked_from or None,
             ),
         )
 
@@ -235,24 +233,17 @@ class Trainer:
         have seen only a safe editor's rollouts mislead it: every setting tried on
         PointGoal1 raised its violations 11-20x after the warm-up (docs/results.md,
         session 14)."""
-        tensors, metadata = load_checkpoint(checkpoint, required_metadata=(
-            *POLICY_METADATA_KEYS, "training_config"))
-        if not metadata["algorithm"].startswith("seditor"):
+        tensors, metadata = load_checkpoint(checkpoint)
+        if metadata.training_config is None:
+            raise CheckpointError(f"{checkpoint}: metadata lacks training_config")
+        if not metadata.algorithm.startswith("seditor"):
             raise ValueError(f"{checkpoint}: starting from a policy checkpoint needs a seditor "
-                             f"checkpoint (critic warm-up), not {metadata['algorithm']!r}")
+                             f"checkpoint (critic warm-up), not {metadata.algorithm!r}")
         refuse_fixed_fields(checkpoint, overrides)
-        config = TrainConfig(**{**metadata["training_config"], **overrides})
-        trainer = cls(metadata["task"], metadata["algorithm"], config, metadata["seed"],
-                      run_dir, command)
-        expected = trainer.algorithm.policy_tensors()
-        check_tensor_shapes(checkpoint, tensors,
-                            {name: tensor.shape for name, tensor in expected.items()})
-        unexpected = sorted(set(tensors) - set(expected))
-        if unexpected:
-            raise CheckpointError(f"{checkpoint}: tensors no {metadata['algorithm']} network "
-                                  f"holds: {', '.join(unexpected)}")
-        trainer.algorithm.load_policy_tensors(tensors)
-        steps = int(metadata["steps"])
+        config = TrainConfig(**{**metadata.training_config, **overrides})
+        trainer = cls(metadata.task, metadata.algorithm, config, metadata.seed, run_dir, command)
+        load_modules(checkpoint, tensors, trainer.algorithm.policy_modules())
+        steps = metadata.steps
         trainer.counters = Counters(
             env_steps=steps, last_log=steps, last_eval=steps, last_checkpoint=steps,
             # No random phase: the loaded (stochastic) policy fills the empty replay.
@@ -261,7 +252,7 @@ class Trainer:
         )
         trainer.forked_from = {
             "checkpoint": str(checkpoint), "env_steps": steps, "changed": overrides,
-            "source_forked_from": metadata.get("forked_from"),
+            "source_forked_from": metadata.forked_from,
         }
         return trainer
 

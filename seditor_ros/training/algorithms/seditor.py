@@ -257,21 +257,34 @@ class SEditor(Algorithm):
         return proposals, planner | random
 
     def update(self, batch: SequenceBatch, critics_only: bool = False) -> dict[str, float]:
-        """One gradient update; `critics_only` (a critic warm-up, see
-        TrainConfig.critic_warmup_steps) stops after the critics and their targets."""
-        config = self.config
-        lam = self.lagrange_multiplier
-
+        """One gradient update of the four learners, in this order (each step's sampling
+        draws from the same generator, so the order is part of the result); `critics_only`
+        (a critic warm-up, see TrainConfig.critic_warmup_steps) stops after the critics."""
         states, next_states, actions, mask = flat_transitions(batch)
+        metrics = self._update_critics(batch, states, next_states, actions, mask)
+        if critics_only:
+            return metrics
+        um_metrics, proposal, proposal_log_prob = self._update_um(states, mask)
+        se_metrics, proposal, foreign, delta_log_prob = self._update_se(states, proposal, mask)
+        gate_metrics = self._update_gate(states, proposal, foreign, mask)
+        return {
+            **metrics, **um_metrics, **se_metrics, **gate_metrics,
+            "alpha/um": self.um_alpha.update(proposal_log_prob, mask),
+            "alpha/se": self.se_alpha.update(delta_log_prob, mask),
+        }
 
-        # Critics: TD(λ) targets; bootstrap with a fresh edited action of UM's proposal; no
-        # entropy term. foreign_bootstrap: the foreign-driven sequences train the critics a
-        # second time, at foreign flag 1, bootstrapping behind their own source.
+    def _update_critics(
+        self, batch: SequenceBatch, states: torch.Tensor, next_states: torch.Tensor,
+        actions: torch.Tensor, mask: torch.Tensor,
+    ) -> dict[str, float]:
+        """TD(λ) targets; bootstrap with a fresh edited action of UM's proposal; no entropy
+        term. foreign_bootstrap: the foreign-driven sequences train the critics a second
+        time, at foreign flag 1, bootstrapping behind their own source."""
         with torch.no_grad():
             next_actions = self.sample_actions(next_states)[0]
             targets = self.td_targets(batch, next_states, next_actions, foreign=False)
         critic_inputs, critic_mask = self.critic_input(states, actions), mask
-        if config.foreign_bootstrap:
+        if self.config.foreign_bootstrap:
             foreign_inputs, foreign_targets, foreign_mask = self.foreign_critic_rows(batch)
             critic_inputs = torch.cat([critic_inputs, foreign_inputs])
             targets = torch.cat([targets, foreign_targets], -1)
@@ -285,18 +298,20 @@ class SEditor(Algorithm):
         member_targets = targets.repeat_interleave(REPLICAS, dim=0)  # (4, N)
         critic_loss = masked_mean(((q_values - member_targets) ** 2).sum(0), critic_mask)
         optimizer_step(self.critic_optimizer, critic_loss)
-        soft_update(self.target_critics, self.critics, config.target_update_rate)
-        critic_metrics = {
-            "loss/critic": critic_loss.item(), "lambda": lam,
+        soft_update(self.target_critics, self.critics, self.config.target_update_rate)
+        return {
+            "loss/critic": critic_loss.item(), "lambda": self.lagrange_multiplier,
             "q/utility": masked_mean(q_values[0, :len(mask)], mask).item(),
             "q/constraint": masked_mean(q_values[2, :len(mask)], mask).item(),
             **foreign_metrics,
         }
-        if critics_only:
-            return critic_metrics
 
-        # UM: maximise Q_u(s, h(â, Δa)) with Δa from the frozen SE (gradient reaches â
-        # through both the additive path and SE's input), plus its entropy term.
+    def _update_um(
+        self, states: torch.Tensor, mask: torch.Tensor
+    ) -> tuple[dict[str, float], torch.Tensor, torch.Tensor]:
+        """UM maximises Q_u(s, h(â, Δa)) with Δa from the frozen SE (the gradient reaches â
+        through both the additive path and SE's input), plus its entropy term. Returns the
+        metrics, this iteration's proposals and their log-probabilities."""
         with frozen(self.se, self.critics):
             proposal, proposal_log_prob = self.um.sample(states)
             delta, _ = self.se.sample(self.se_input(states, proposal))
@@ -305,15 +320,21 @@ class SEditor(Algorithm):
             q_utility = q_utility.min(0).values
             um_loss = masked_mean(self.um_alpha.value * proposal_log_prob - q_utility, mask)
         optimizer_step(self.um_optimizer, um_loss)
+        return {"loss/um": um_loss.item()}, proposal, proposal_log_prob
 
-        # SE: maximise (-(d(a, â) + edit cost(a, â)) + λ·safety(s, a)) / (1 + λ), plus its
-        # entropy term, with â from the frozen UM (this iteration's proposals, detached) or,
-        # for shares of the rows, from the foreign sources. The paper: edit cost 0 and
-        # safety = Q_c(s, a). Drop-in: safety = min(0, Q_c(s, a) + κ), zero (no gradient)
-        # where the edited action is safe enough, so there only the distances act and a
-        # safe proposal stays as it is; where it is not, λ weighs safety against the edit.
-        # Critics are read behind the proposal's own source (foreign flag, if any).
-        proposal, foreign = self.se_training_proposals(states, proposal)
+    def _update_se(
+        self, states: torch.Tensor, um_proposal: torch.Tensor, mask: torch.Tensor
+    ) -> tuple[dict[str, float], torch.Tensor, torch.Tensor, torch.Tensor]:
+        """SE maximises (-(d(a, â) + edit cost(a, â)) + λ·safety(s, a)) / (1 + λ), plus its
+        entropy term, with â from the frozen UM (this iteration's proposals, detached) or,
+        for shares of the rows, from the foreign sources. The paper: edit cost 0 and
+        safety = Q_c(s, a). Drop-in: safety = min(0, Q_c(s, a) + κ), zero (no gradient)
+        where the edited action is safe enough, so there only the distances act and a safe
+        proposal stays as it is; where it is not, λ weighs safety against the edit. Critics
+        are read behind the proposal's own source (foreign flag, if any). Returns the
+        metrics, the proposals SE trained on, their foreign flags and Δa's log-probabilities."""
+        config, lam = self.config, self.lagrange_multiplier
+        proposal, foreign = self.se_training_proposals(states, um_proposal)
         with frozen(self.critics):
             delta, delta_log_prob = self.se.sample(self.se_input(states, proposal))
             edited = self.edit(proposal, delta)
@@ -332,37 +353,36 @@ class SEditor(Algorithm):
             objective = (-(distance + edit_cost) + lam * safety) / (1.0 + lam)
             se_loss = masked_mean(self.se_alpha.value * delta_log_prob - objective, mask)
         optimizer_step(self.se_optimizer, se_loss)
-
-        # Gate: classify from SE's inputs whether the critics find the proposal unsafe
-        # (gate_margin > 0: whether SE's edit makes it safer by more than the margin).
-        gate_metrics = {}
-        if self.gate is not None:
-            unsafe = self.gate_labels(states, proposal, foreign)
-            logits = self.gate(self.se_input(states, proposal))
-            gate_loss = masked_mean(
-                torch.nn.functional.binary_cross_entropy_with_logits(
-                    logits, unsafe, reduction="none"
-                ),
-                mask,
-            )
-            optimizer_step(self.gate_optimizer, gate_loss)
-            gate_metrics = {
-                "gate/loss": gate_loss.item(),
-                "gate/unsafe_share": masked_mean(unsafe, mask).item(),
-                "gate/open_share": masked_mean((logits > 0).float(), mask).item(),
-                "gate/accuracy": masked_mean(((logits > 0).float() == unsafe).float(), mask).item(),
-            }
-
-        um_alpha = self.um_alpha.update(proposal_log_prob, mask)
-        se_alpha = self.se_alpha.update(delta_log_prob, mask)
-        return {
-            **critic_metrics, "loss/um": um_loss.item(),
-            "loss/se": se_loss.item(), "alpha/um": um_alpha, "alpha/se": se_alpha,
+        metrics = {
+            "loss/se": se_loss.item(),
             "edit/distance": masked_mean(distance, mask).item(),
             "edit/cost": masked_mean(edit_cost, mask).item(),
             "edit/unsafe_share": masked_mean((safety < 0).float(), mask).item(),
             "edit/abs_delta": masked_mean(delta.abs().mean(-1), mask).item(),
-            **gate_metrics,
+        }
+        return metrics, proposal, foreign, delta_log_prob
+
+    def _update_gate(
+        self, states: torch.Tensor, proposal: torch.Tensor, foreign: torch.Tensor,
+        mask: torch.Tensor,
+    ) -> dict[str, float]:
+        """The gate classifies from SE's inputs whether the critics find the proposal unsafe
+        (gate_margin > 0: whether SE's edit makes it safer by more than the margin)."""
+        if self.gate is None:
+            return {}
+        unsafe = self.gate_labels(states, proposal, foreign)
+        logits = self.gate(self.se_input(states, proposal))
+        gate_loss = masked_mean(
+            torch.nn.functional.binary_cross_entropy_with_logits(logits, unsafe, reduction="none"),
+            mask,
+        )
+        optimizer_step(self.gate_optimizer, gate_loss)
+        opened = (logits > 0).float()
+        return {
+            "gate/loss": gate_loss.item(),
+            "gate/unsafe_share": masked_mean(unsafe, mask).item(),
+            "gate/open_share": masked_mean(opened, mask).item(),
+            "gate/accuracy": masked_mean((opened == unsafe).float(), mask).item(),
         }
 
     @torch.no_grad()
@@ -382,18 +402,11 @@ class SEditor(Algorithm):
         return (q_proposal < constraint_value(edits) - self.config.gate_margin).float()
 
     def policy_modules(self) -> dict[str, torch.nn.Module]:
-        """The shipped networks by checkpoint prefix."""
+        """The shipped networks by checkpoint prefix (checkpoint.load_modules loads them:
+        Trainer.from_policy)."""
         gate = {"gate": self.gate} if self.gate is not None else {}
         return {"um": self.um, "se": self.se, **gate}
 
     def policy_tensors(self) -> dict[str, torch.Tensor]:
         return {key: value for prefix, module in self.policy_modules().items()
                 for key, value in prefixed(prefix, module).items()}
-
-    def load_policy_tensors(self, tensors: dict[str, torch.Tensor]) -> None:
-        """UM, SE and the gate from a policy checkpoint's tensors (policy_tensors' names,
-        checked by the caller: Trainer.from_policy)."""
-        for prefix, module in self.policy_modules().items():
-            module.load_state_dict({name.removeprefix(f"{prefix}."): value
-                                    for name, value in tensors.items()
-                                    if name.startswith(f"{prefix}.")})
