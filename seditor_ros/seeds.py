@@ -107,15 +107,18 @@ def held_out_block(seed: int) -> int | None:
     return offset // BLOCK_GENERATORS if 0 <= offset < HELD_OUT_GENERATORS else None
 
 
-def block_uses(path: Path = REGISTRY) -> list[BlockUse]:
-    """Every recorded use, oldest first."""
+def block_uses(path: Path | None = None) -> list[BlockUse]:
+    """Every recorded use (in `path`, default REGISTRY), oldest first."""
+    path = REGISTRY if path is None else path
     if not path.exists():
         return []
     return [BlockUse(**entry) for entry in json.loads(path.read_text())["uses"]]
 
 
-def claim_fresh_block(report: str, path: Path = REGISTRY) -> BlockUse:
-    """The lowest block no report has used, recorded as used by `report` (atomically)."""
+def claim_fresh_block(report: str, path: Path | None = None) -> BlockUse:
+    """The lowest block no report has used, recorded as used by `report` (atomically, in
+    `path`, default REGISTRY)."""
+    path = REGISTRY if path is None else path
     uses = block_uses(path)
     used = {use.block for use in uses}
     fresh = next((block for block in range(HELD_OUT_BLOCKS) if block not in used), None)

@@ -106,3 +106,28 @@ def test_an_evaluation_on_a_block_seed_stays_inside_the_block() -> None:
 
     assert EVALUATION_ENVS == seeds.BLOCK_GENERATORS
     assert set(seeds.seed_spaces(0)["held_out"]).isdisjoint(seeds.seed_spaces(0)["screening"])
+
+
+def test_seditor_eval_claims_a_fresh_block_and_says_when_a_block_is_not_fresh(
+    tmp_path, monkeypatch, capsys
+) -> None:
+    import json
+    import shutil
+
+    from test_nodes_support import random_checkpoint
+
+    from seditor_ros.cli.evaluate import eval_main
+
+    registry = tmp_path / "held_out_blocks.json"
+    shutil.copy(seeds.REGISTRY, registry)
+    monkeypatch.setattr(seeds, "REGISTRY", registry)
+    checkpoint = str(random_checkpoint(tmp_path))
+    fresh = seeds.block_seed(len(seeds.block_uses()))
+    eval_main(["--checkpoint", checkpoint, "--episodes", "1", "--json", "--no-baseline",
+               "--fresh-block", "test report"])
+    output = capsys.readouterr()
+    assert json.loads(output.out)["seed"] == fresh and "not fresh" not in output.err
+    assert seeds.block_uses()[-1].report == "test report"
+    eval_main(["--checkpoint", checkpoint, "--episodes", "1", "--json", "--no-baseline",
+               "--seed", str(fresh)])
+    assert "was reported before (test report)" in capsys.readouterr().err

@@ -174,7 +174,7 @@ def test_the_replay_keeps_each_sources_proposal_beside_the_executed_action(tmp_p
     trainer.iteration(pool)
     observations = trainer.observations
     trainer.iteration(pool)
-    replay = trainer.replay
+    replay = trainer.feed.replay
     slot = (replay.written - 1) % replay.capacity_per_env
     stored = replay.proposals[np.arange(4), slot]
     # Env 0 is the planner's (4 envs: round(0.25 * 4) = 1, teleop and arc none).

@@ -24,7 +24,7 @@ def test_short_seditor_run_learns_where_violations_are(tmp_path) -> None:
     assert trainer.algorithm.lagrange_multiplier > 1.05
 
     # The constraint critic ranks the (s, a) pairs that violated below the safe ones.
-    batch = trainer.replay.sample(2048, 2, np.random.default_rng(0))
+    batch = trainer.feed.replay.sample(2048, 2, np.random.default_rng(0))
     valid = batch.step_types[:, 0] != LAST
     violated = (batch.rewards[:, 0, 1] < 0) & valid
     safe = (batch.rewards[:, 0, 1] == 0) & valid

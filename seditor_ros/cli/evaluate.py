@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
 from pathlib import Path
 
 import torch
@@ -29,7 +30,14 @@ from seditor_ros.assessment.video import record_episode, save_animation, side_by
 from seditor_ros.cli.overrides import parse_overrides
 from seditor_ros.policy.inference import ShieldPolicy
 from seditor_ros.rule_shield import RuleShieldParameters, load_parameters
-from seditor_ros.seeds import HELD_OUT_SEED, SCREENING_SEED
+from seditor_ros.seeds import (
+    HELD_OUT_SEED,
+    SCREENING_SEED,
+    block_seed,
+    block_uses,
+    claim_fresh_block,
+    held_out_block,
+)
 
 VIDEO_EVERY = 2
 """seditor-eval --video keeps every 2nd step (the GIF still plays in real time)."""
@@ -65,6 +73,10 @@ def eval_main(argv: list[str] | None = None) -> None:
     parser.add_argument("--episodes", type=int, default=20, help="number of episodes")
     parser.add_argument("--seed", type=int, default=HELD_OUT_SEED,
                         help="seed of the first episode layouts (default: the held-out ones)")
+    parser.add_argument("--fresh-block", metavar="REPORT",
+                        help="evaluate on the first held-out block no report has used, and "
+                             "record it in results/held_out_blocks.json as used by REPORT "
+                             "(instead of --seed)")
     parser.add_argument("--video", type=Path,
                         help="write the first episode, shielded and unshielded side by side, "
                              "as a GIF (or an MP4 if PATH ends in .mp4): proposal and "
@@ -100,6 +112,14 @@ def eval_main(argv: list[str] | None = None) -> None:
     if args.gate_threshold is not None:
         policy.gate_threshold = args.gate_threshold
     task = args.task or policy.metadata.task
+    if args.fresh_block:
+        args.seed = claim_fresh_block(args.fresh_block).seed
+    block = held_out_block(args.seed)
+    earlier = [use.report for use in block_uses() if use.block == block]
+    if block is not None and earlier and not args.fresh_block:
+        print(f"note: held-out block {block} (seed {block_seed(block)}) was reported before "
+              f"({'; '.join(earlier)}): these numbers are not fresh; --fresh-block REPORT "
+              "claims an unused block", file=sys.stderr)
     shield = args.shield if policy.has_editor or args.shield == "rule" else "none"
     rule_parameters = None
     if shield in RULE_SHIELDS:
@@ -119,7 +139,8 @@ def eval_main(argv: list[str] | None = None) -> None:
     summary.update(checkpoint=str(args.checkpoint), task=task,
                    algorithm=policy.metadata.algorithm, steps_trained=policy.metadata.steps,
                    editor_inputs=policy.editor_inputs, seed=args.seed, proposals=args.proposals,
-                   shield=shield, gate_threshold=policy.gate_threshold if policy.gate else None)
+                   shield=shield, gate_threshold=policy.gate_threshold if policy.gate else None,
+                   held_out_block=block)
     if rule_parameters is not None:
         summary["rule_parameters"] = dataclasses.asdict(rule_parameters)
     if shield != "none" and not args.no_baseline:

@@ -41,11 +41,11 @@ from seditor_ros.policy.checkpoint import (
 )
 from seditor_ros.runs import METRICS_FILE, POLICY_FILE, SNAPSHOT_DIR, STATE_FILE
 from seditor_ros.seeds import periodic_evaluation_seed, training_seed
-from seditor_ros.training.algorithms import Algorithm, Rollout, make_algorithm
+from seditor_ros.training.algorithms import Algorithm, make_algorithm
 from seditor_ros.training.algorithms.common import CONSTRAINT
 from seditor_ros.training.config import TrainConfig
+from seditor_ros.training.feeds import ReplayFeed, RolloutFeed
 from seditor_ros.training.normalizer import RewardNormalizer
-from seditor_ros.training.replay import SequenceReplayBuffer
 from seditor_ros.training.state import load_state, save_state
 
 METRICS_COLUMNS = (
@@ -154,12 +154,11 @@ class Trainer:
         """Stacked observations the training envs act on next."""
         self.episode_start = np.ones(config.num_envs, dtype=bool)
         """Rows of `observations` that begin an episode."""
-        self.replay: SequenceReplayBuffer | None = None
-        if not self.algorithm.on_policy:
-            self.replay = SequenceReplayBuffer(
-                config.num_envs, config.replay_capacity, self.layout.frame_dim,
-                self.layout.frame_stack,
-            )
+        self.feed: ReplayFeed | RolloutFeed = (
+            RolloutFeed(self.normalized) if self.algorithm.on_policy
+            else ReplayFeed(config, self.layout, self.rng, self.normalized)
+        )
+        """What the updates train on, chosen once: sampled sequences or this rollout."""
 
     # ------------------------------------------------------------------ checkpoints
 
@@ -370,7 +369,8 @@ class Trainer:
         config = self.config
         algorithm = self.algorithm
         random_phase = self.counters.env_steps < config.initial_random_steps
-        rollout_costs, on_policy_steps = [], []
+        rollout_costs = []
+        self.feed.begin()
         for _ in range(config.unroll_length):
             observations = self.observations
             if random_phase:
@@ -384,29 +384,19 @@ class Trainer:
             step = pool.step(actions)
             rewards = np.stack([step.rewards, -step.costs], axis=-1)  # (r, r_c)
             self.normalizer.update(torch.from_numpy(rewards))
-            if self.replay is not None:
-                self.replay.add(step.frames, actions, rewards, step.terminated, step.truncated,
-                                step.final_frames, proposals)
-            else:
-                on_policy_steps.append((observations, actions, rewards, step))
+            self.feed.add(observations, actions, proposals, rewards, step)
             rollout_costs.append(step.costs)
             self._record_episodes(step)
             self.observations = step.observations
             self.episode_start = step.done
             self.counters.env_steps += pool.num_envs
 
-        if self.counters.env_steps < self.counters.refill_until or (
-            self.replay is not None and not self.replay.num_starts(config.sequence_length).any()
-        ):
+        if self.counters.env_steps < self.counters.refill_until or not self.feed.ready():
             return {}
         algorithm.step_lagrangian(-torch.from_numpy(np.stack(rollout_costs)).reshape(-1))
+        metrics: dict[str, float] = {}
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bfloat16):
-            if self.replay is None:  # on-policy: the epochs over the rollout are inside
-                self.counters.updates += 1
-                return algorithm.update(self._rollout(on_policy_steps))
-            for _ in range(config.updates_per_iteration):
-                batch = self.replay.sample(config.batch_size, config.sequence_length, self.rng)
-                batch.rewards = self.normalized(batch.rewards)
+            for batch in self.feed.batches():
                 if self.counters.env_steps < self.counters.critics_only_until:
                     metrics = algorithm.update(batch, critics_only=True)
                 else:
@@ -464,18 +454,3 @@ class Trainer:
         }
         stats.window_steps, stats.window_violations = 0, 0.0
         return row
-
-    def _rollout(self, steps: list[tuple[np.ndarray, np.ndarray, np.ndarray, Any]]) -> Rollout:
-        """Time-major on-policy rollout with rewards normalised by the current statistics."""
-        def stacked(values: list[np.ndarray]) -> torch.Tensor:
-            return torch.from_numpy(np.stack(values))
-
-        rewards = stacked([rewards for _, _, rewards, _ in steps])
-        return Rollout(
-            observations=stacked([observations for observations, _, _, _ in steps]),
-            next_observations=stacked([step.next_observations for *_, step in steps]),
-            actions=stacked([actions for _, actions, _, _ in steps]),
-            rewards=self.normalized(rewards),
-            terminated=stacked([step.terminated for *_, step in steps]).float(),
-            truncated=stacked([step.truncated for *_, step in steps]).float(),
-        )
