@@ -180,3 +180,14 @@ def test_the_replay_keeps_each_sources_proposal_beside_the_executed_action(tmp_p
     # Env 0 is the planner's (4 envs: round(0.25 * 4) = 1, teleop and arc none).
     np.testing.assert_allclose(stored[0], goal_seeking_action(LAYOUT, observations)[0])
     assert not np.allclose(stored[1:], goal_seeking_action(LAYOUT, observations)[1:])
+
+
+def test_the_proposal_mix_is_one_validated_value() -> None:
+    from seditor_ros.training.config import ProposalMix
+
+    mix = make_config("dropin", "seditor").proposal_mix
+    assert mix == ProposalMix(planner=0.25, teleop=0.125, arc=0.125) and mix.foreign == 0.5
+    assert list(mix.shares()) == ["planner", "teleop", "arc"]
+    for shares in ((0.5, 0.5, 0.25), (-0.1, 0.0, 0.0)):
+        with pytest.raises(ValueError, match="add up to at most 1"):
+            ProposalMix(*shares)

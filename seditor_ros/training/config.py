@@ -136,10 +136,7 @@ class TrainConfig:
         if self.editor_inputs not in contract.EDITOR_INPUTS:
             raise ValueError(f"editor_inputs must be one of {contract.EDITOR_INPUTS}, "
                              f"got {self.editor_inputs!r}")
-        foreign = (self.planner_proposal_fraction + self.teleop_proposal_fraction
-                   + self.arc_proposal_fraction)
-        if not 0.0 <= foreign <= 1.0:
-            raise ValueError(f"the proposal fractions add up to {foreign}, not within [0, 1]")
+        foreign = self.proposal_mix.foreign  # ProposalMix refuses impossible shares
         if self.edit_gate and not self.safety_threshold > 0.0:
             raise ValueError("edit_gate needs safety_threshold > 0 (what counts as unsafe)")
         if self.foreign_bootstrap and foreign == 0.0:
@@ -151,8 +148,41 @@ class TrainConfig:
             raise ValueError("safety_threshold is in raw Q_c units: it needs "
                              "normalize_constraint_reward=False")
 
+    @property
+    def proposal_mix(self) -> ProposalMix:
+        """The three *_proposal_fraction fields as one value (what the algorithm reads)."""
+        return ProposalMix(self.planner_proposal_fraction, self.teleop_proposal_fraction,
+                           self.arc_proposal_fraction)
+
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class ProposalMix:
+    """Who proposes in a drop-in editor's training: the share of training envs (and of
+    SE's training proposals) each foreign source drives; UM proposes the rest."""
+
+    planner: float = 0.0
+    """The scripted goal-seeking planner (seditor_ros.planner)."""
+    teleop: float = 0.0
+    """A teleop-like random walk (SE trains on as many uniformly random proposals)."""
+    arc: float = 0.0
+    """A constant command per episode (SE trains on as many uniformly random proposals)."""
+
+    def __post_init__(self) -> None:
+        if min(self.planner, self.teleop, self.arc) < 0.0 or not self.foreign <= 1.0:
+            raise ValueError(f"the proposal fractions {self.shares()} must be >= 0 and add "
+                             "up to at most 1")
+
+    @property
+    def foreign(self) -> float:
+        """The share of foreign proposals."""
+        return self.planner + self.teleop + self.arc
+
+    def shares(self) -> dict[str, float]:
+        """Source (proposers.FOREIGN_PROPOSERS) -> share, the envs in this order."""
+        return {"planner": self.planner, "teleop": self.teleop, "arc": self.arc}
 
 
 PAPER_ON_POLICY = {

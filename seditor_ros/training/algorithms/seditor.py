@@ -111,11 +111,7 @@ class SEditor(Algorithm):
             name: make(layout, seed) for name, make in FOREIGN_PROPOSERS.items()
         }
         """Foreign proposal sources of the training envs (and the planner of SE's loss)."""
-        self.proposer_fractions = {
-            "planner": config.planner_proposal_fraction,
-            "teleop": config.teleop_proposal_fraction,
-            "arc": config.arc_proposal_fraction,
-        }
+        self.proposal_mix = config.proposal_mix
         foreign_rows = self.foreign_rows(config.num_envs).values()
         self.num_foreign_envs = max(rows.stop for rows in foreign_rows)
         """The training envs 0 .. num_foreign_envs - 1 are driven by foreign sources."""
@@ -201,7 +197,7 @@ class SEditor(Algorithm):
     def foreign_rows(self, count: int) -> dict[str, slice]:
         """Which of `count` training envs each foreign source drives (the first ones)."""
         rows, start = {}, 0
-        for name, fraction in self.proposer_fractions.items():
+        for name, fraction in self.proposal_mix.shares().items():
             stop = start + round(fraction * count)
             rows[name] = slice(start, stop)
             start = stop
@@ -244,10 +240,8 @@ class SEditor(Algorithm):
         which any foreign command may be."""
         proposals = um_proposals.detach().clone()
         draw = torch.rand(len(states))
-        planner = draw < self.config.planner_proposal_fraction
-        random = (draw >= self.config.planner_proposal_fraction) & (
-            draw < sum(self.proposer_fractions.values())
-        )
+        planner = draw < self.proposal_mix.planner
+        random = (draw >= self.proposal_mix.planner) & (draw < self.proposal_mix.foreign)
         if planner.any():
             starts = np.zeros(int(planner.sum()), dtype=bool)
             proposals[planner] = torch.from_numpy(
