@@ -245,9 +245,10 @@ REPOSITORY = Path(__file__).resolve().parents[1]
 SHIELDS = ("safety_editor", "rule_shield")
 EDIT_WITHIN = 3.0
 """s from a shield's first cmd_vel message (its first fail-safe zero, sent as it
-activates) to its first edit. Nearly all of it is DDS discovery of the new process on
-localhost: 0.7-0.8 s on an idle 2-core machine, 2.1 s measured with two other test runs
-beside it; the edit itself takes milliseconds."""
+activates) to its first edit: a non-zero command, or the first /diagnostics that counts
+an edit (a rule shield's stop in front of a hazard is a zero edit). Nearly all of it is
+DDS discovery of the new process on localhost: 0.7-0.8 s on an idle 2-core machine, 2.1 s
+with two other test runs beside it; diagnostics come at 2 Hz; an edit takes milliseconds."""
 
 
 def documented_commands() -> dict[str, list[list[str]]]:
@@ -278,26 +279,46 @@ def test_the_documented_ros2_run_lines_edit_within_a_second(ros, params_file: st
     commands = documented_commands()[params_file]
     shared = yaml.safe_load((REPOSITORY / params_file).read_text())["/**"]["ros__parameters"]
     stamped = shared.get("stamped", False) or shared.get("enable_stamped_cmd_vel", False)
-    received: list[tuple[float, float]] = []  # (arrival, |forward| + |turn|)
+    commands_at: list[float] = []  # arrival of each cmd_vel message
+    edits_at: list[float] = []  # arrival of each non-zero command or status counting edits
+    running_shield = [""]  # the node name whose statuses count
 
     def on_command(message) -> None:
         twist = message.twist if stamped else message
-        received.append((time.monotonic(), abs(twist.linear.x) + abs(twist.angular.z)))
+        commands_at.append(time.monotonic())
+        if twist.linear.x or twist.angular.z:
+            edits_at.append(time.monotonic())
 
-    ros.helper_node().create_subscription(
-        TwistStamped if stamped else Twist, "cmd_vel", on_command, 100
-    )
+    def on_status(array: DiagnosticArray) -> None:
+        for status in array.status:
+            values = {value.key: value.value for value in status.values}
+            if status.name.partition(":")[0] == running_shield[0] and int(values["edits"]) > 0:
+                edits_at.append(time.monotonic())
+
+    helper = ros.helper_node()
+    helper.create_subscription(TwistStamped if stamped else Twist, "cmd_vel", on_command, 100)
+    helper.create_subscription(DiagnosticArray, "/diagnostics", on_status, 100)
     others = [command for command in commands if command[0] not in SHIELDS]
     with contextlib.ExitStack() as running:
         for command in others:
             running.enter_context(_started(command))
+        # The world and the proposer up first (torch and a checkpoint take seconds to load):
+        # the bound is on the shield, not on how fast the proposer starts.
+        proposal_topic = next((argument.partition(":=")[2] for command in others
+                               for argument in command if argument.startswith(
+                                   "cmd_vel_proposal:=")), "cmd_vel_proposal")
+        assert ros.spin_until(lambda: helper.count_publishers(proposal_topic) > 0
+                              and helper.count_publishers("/clock") > 0, 60.0)
         for shield in [command for command in commands if command[0] in SHIELDS]:
-            received.clear()
+            ros.spin_for(0.5)  # what the previous shield sent before it stopped
+            commands_at.clear()
+            edits_at.clear()
+            running_shield[0] = shield[0]
             with _started(shield) as process:
-                assert ros.spin_until(lambda: bool(received), 60.0), f"{shield}: no cmd_vel"
-                first = received[0][0]
-                assert ros.spin_until(lambda: any(size > 0 for _, size in received), 30.0)
-                edit = next(arrival for arrival, size in received if size > 0)
+                assert ros.spin_until(lambda: bool(commands_at), 60.0), f"{shield}: no cmd_vel"
+                first = commands_at[0]
+                assert ros.spin_until(lambda: bool(edits_at), 30.0), f"{shield}: no edit"
+                edit = edits_at[0]
                 assert process.poll() is None
             output = process.stdout.read()
             print(f"{shield} with {params_file}: first edit {edit - first:.2f} s after its "
