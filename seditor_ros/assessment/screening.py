@@ -38,8 +38,8 @@ SCREENING_ENVS = 20
 FINALIST_SOURCES = ("policy", "planner")
 """What stage 2 measures again: the own UM and the planner. Their episodes end at the goal
 (about 100 steps on Goal tasks) and their violating steps sit in a few episodes, so 200
-episodes cannot rank candidates on them (PointGoal1, session 12). Teleop and arc episodes run
-to the step limit: stage 1 already holds about ten times their steps."""
+episodes cannot rank candidates on them. Teleop and arc episodes run to the step limit:
+stage 1 already holds about ten times their steps."""
 
 
 def evaluate(
@@ -143,8 +143,7 @@ def screen(
 CLEAR_EDITED_RESOLUTION = 0.001
 """Clear-edited shares are compared in steps of 0.1 %, the precision the table prints: below
 it, two candidates differ by a few dozen of 100,000+ clear steps, which says nothing about
-intervention (CarPush1's screening, session 8, was decided by such a difference against a
-candidate 15x safer behind its own UM)."""
+intervention and must not outweigh a large difference in safety."""
 
 
 def clear_edited_steps(share: float) -> int:
@@ -180,14 +179,12 @@ CHOICE_RULE = ("most targets met; ties: the smallest own-UM violation rate over 
                "proposer's in steps of 0.1 %, as printed), then the highest planner success, "
                "then the lowest own-UM violation rate")
 """How seditor-screen picks a candidate. Among candidates that all miss the own-UM target, how
-far they miss it comes first: session 10's CarButton2 screening otherwise took a candidate at
-54 violations per 1,000 steps over one at 3.9 for 1.4 % fewer clear steps edited (both far
-under the 5 % target). The planner's violating steps come before the clear-edited share
-(session 13): every candidate that gets this far already edits at most 5 % of clear steps,
-and the head-to-head with the rule shield behind the planner is matched only with zero.
-Ranked the other way, session 12 twice took PointGoal1's finalist that edited least (0.4 %
-against 1.4 %) and left eight times as many violating steps behind the planner. The own-UM
-rate settles candidates that tie on all of that (CarGoal1's 1.3 M and 1.6 M, session 8)."""
+far they miss it comes first: a small saving in clear steps edited must not buy many times
+the violations. The planner's violating steps come before the clear-edited share: every
+candidate that gets this far already edits at most 5 % of clear steps, and the comparison
+with the rule shield behind the planner is matched only at zero violations. The own-UM rate
+settles candidates that tie on all of that. (docs/results.md records the screenings that led
+to this order.)"""
 
 
 def choice_key(result: dict) -> tuple[int, int, int, int, float, float]:

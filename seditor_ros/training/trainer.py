@@ -225,13 +225,11 @@ class Trainer:
         model: UM, SE and the gate), with `overrides` on the config it was trained with:
         fine-tuning where the source run directory is gone. The checkpoint holds no
         critics, optimisers, λ, temperatures or normaliser, so those start fresh: set
-        `initial_lambda` near the source run's λ and `initial_alpha` low (the default 1.0
-        randomises trained actors within 50 k steps after the warm-up: PointGoal1's training
-        success fell from 0.97 to 0.80, session 14). The env-step count continues from the
-        checkpoint's, and for `critic_warmup_steps` only the critics learn. Critics that
-        have seen only a safe editor's rollouts mislead it: every setting tried on
-        PointGoal1 raised its violations 11-20x after the warm-up (docs/results.md,
-        session 14)."""
+        `initial_lambda` near the source run's λ and `initial_alpha` low (a high temperature
+        randomises trained actors soon after the warm-up). The env-step count continues from
+        the checkpoint's, and for `critic_warmup_steps` only the critics learn. Fresh critics
+        that have seen only a safe editor's rollouts can mislead it: measure the result on
+        screening seeds before trusting it (docs/results.md has what was tried)."""
         tensors, metadata = load_checkpoint(checkpoint)
         if metadata.training_config is None:
             raise CheckpointError(f"{checkpoint}: metadata lacks training_config")
