@@ -67,7 +67,8 @@ def test_shipped_checkpoint_is_the_nodes_default_a_drop_in_filter_with_a_card(ta
     assert policy.metadata.task == task
     assert policy.editor_inputs == "cost_groups" and "goal" not in policy.editor_layout.groups
     card = (MODELS / f"{task}.md").read_text()
-    for fact in (f"models/{task}.safetensors", policy.metadata.command, "seditor-eval", "95 %"):
+    command = policy.metadata.portable_command
+    for fact in (f"models/{task}.safetensors", command, "seditor-eval", "95 %"):
         assert fact in card, f"{task}.md does not mention {fact!r}"
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import sys
 import tempfile
 import time
@@ -28,6 +29,7 @@ from seditor_ros import contract
 from seditor_ros.policy.networks import GATE_THRESHOLD, algorithm_spec, network_specs
 
 FORMAT_VERSION = 1
+_MACHINE_RUNS_PATH = re.compile(r"(?<!\S)/\S*?/(runs/\S*)")
 """Bumped whenever the meaning of the tensors or the metadata changes."""
 
 METADATA_KEY = "seditor_ros"
@@ -117,6 +119,12 @@ class CheckpointMetadata:
     def effective_gate_threshold(self) -> float:
         """The gate's threshold: the shipped one, else the training default."""
         return GATE_THRESHOLD if self.gate_threshold is None else float(self.gate_threshold)
+
+    @property
+    def portable_command(self) -> str:
+        """The command as documents show it: an absolute path into a run directory tree
+        (/any/where/runs/x) written from runs/ on, so no machine's paths are published."""
+        return _MACHINE_RUNS_PATH.sub(r"\1", self.command)
 
     @classmethod
     def from_dict(
