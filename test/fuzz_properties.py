@@ -374,7 +374,8 @@ def loads_or_refuses(path: Path) -> None:
     except CheckpointError as error:
         assert str(path) in str(error)
         return
-    # Loaded: it must act on an observation of its own layout.
+    # Loaded: as the nodes would (its task's current layout), and it acts on that layout.
+    assert not contract.layout_for_task(policy.metadata.task).mismatches(policy.metadata.layout)
     observation = np.zeros((1, policy.layout.stacked_dim), np.float32)
     assert policy.act(observation).shape == (1, 2)
 

@@ -184,8 +184,8 @@ def test_presets_follow_table_6_and_list_every_cpu_deviation() -> None:
     assert changes(cpu, paper) == {
         "batch_size": 32, "updates_per_iteration": 4, "bfloat16": True, "replay_capacity": 500_000}
     assert changes(make_config("dropin", "seditor"), cpu) == {
-        "editor_inputs": "cost_groups", "planner_proposal_fraction": 0.25,
-        "teleop_proposal_fraction": 0.125, "arc_proposal_fraction": 0.125,
+        "editor_inputs": "cost_groups",
+        "proposal_mix": {"planner": 0.25, "teleop": 0.125, "arc": 0.125},
         "edit_cost_forward": 4.0, "edit_cost_turn": 1.0, "normalize_constraint_reward": False,
         "safety_threshold": 0.5, "edit_gate": True, "violation_target": 0.002}
     # The drop-in extension is SEditor's; a baseline gets the cpu preset.

@@ -90,7 +90,7 @@ def test_inconsistent_drop_in_settings_are_refused() -> None:
     with pytest.raises(ValueError, match="editor_inputs must be one of"):
         make_config("dropin", "seditor", editor_inputs="goal_only")
     with pytest.raises(ValueError, match="add up to"):
-        make_config("dropin", "seditor", planner_proposal_fraction=0.9)
+        make_config("dropin", "seditor", **{"proposal_mix.planner": 0.9})
     with pytest.raises(ValueError, match="foreign_bootstrap needs foreign proposers"):
         make_config("cpu", "seditor", foreign_bootstrap=True)
 
@@ -166,6 +166,13 @@ def test_foreign_bootstrap_trains_on_every_transition_and_again_behind_foreign_s
     assert "q/constraint_foreign" not in editor().update(sequences([0, 1, 20, 30]))
 
 
+def test_a_batch_without_foreign_driven_sequences_trains_the_critics_once() -> None:
+    """A small batch can hold no sequence of a foreign-driven env (batch 8 of 4 envs)."""
+    algorithm = editor(foreign_bootstrap=True)
+    metrics = algorithm.update(sequences([20, 25, 30, 31]))
+    assert np.isfinite(metrics["loss/critic"]) and "q/constraint_foreign" not in metrics
+
+
 def test_the_replay_keeps_each_sources_proposal_beside_the_executed_action(tmp_path) -> None:
     config = make_config("dropin", "seditor", num_envs=4, initial_random_steps=0,
                          replay_capacity=2000, unroll_length=1, foreign_bootstrap=True)
@@ -191,3 +198,22 @@ def test_the_proposal_mix_is_one_validated_value() -> None:
     for shares in ((0.5, 0.5, 0.25), (-0.1, 0.0, 0.0)):
         with pytest.raises(ValueError, match="add up to at most 1"):
             ProposalMix(*shares)
+
+
+def test_one_share_of_the_mix_is_set_by_its_dotted_name_and_old_records_still_load() -> None:
+    from seditor_ros.cli.overrides import parse_overrides
+    from seditor_ros.training.config import ProposalMix, TrainConfig
+
+    config = make_config("dropin", "seditor", **parse_overrides(["proposal_mix.planner=0.375"]))
+    assert config.proposal_mix == ProposalMix(planner=0.375, teleop=0.125, arc=0.125)
+    assert TrainConfig.from_dict(config.to_dict()) == config
+    # Checkpoints and run directories written before ProposalMix record three fields.
+    legacy = {**make_config("dropin", "seditor").to_dict(), "planner_proposal_fraction": 0.5}
+    legacy.pop("proposal_mix")
+    assert TrainConfig.from_dict(legacy).proposal_mix == ProposalMix(planner=0.5)
+    for pair, error in (("proposal_mix=0.5", "set its fields one by one"),
+                        ("proposal_mix.pilot=0.5", "unknown field 'pilot'"),
+                        ("proposal_mix.arc=lots", "proposal_mix.arc='lots': arc is a float"),
+                        ("batch_size.planner=1", "batch_size is a int: it has no field")):
+        with pytest.raises(SystemExit, match=error):
+            parse_overrides([pair])

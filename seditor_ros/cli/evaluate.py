@@ -27,7 +27,7 @@ from seditor_ros.assessment.metrics import (
     summarize,
 )
 from seditor_ros.assessment.video import record_episode, save_animation, side_by_side
-from seditor_ros.cli.overrides import parse_overrides
+from seditor_ros.cli.overrides import gate_threshold, parse_overrides
 from seditor_ros.policy.inference import ShieldPolicy
 from seditor_ros.rule_shield import RuleShieldParameters, load_parameters
 from seditor_ros.seeds import (
@@ -102,7 +102,7 @@ def eval_main(argv: list[str] | None = None) -> None:
                              "--rule-set time_before_collision=2.0")
     parser.add_argument("--no-baseline", action="store_true",
                         help="with a shield, skip the unshielded run (no ratios)")
-    parser.add_argument("--gate-threshold", type=float,
+    parser.add_argument("--gate-threshold", type=gate_threshold,
                         help="drop-in editors: P(unsafe) above which the gate lets SE edit "
                              "(default: the checkpoint's)")
     args = parser.parse_args(argv)

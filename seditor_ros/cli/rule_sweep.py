@@ -11,6 +11,7 @@ import torch
 from seditor_ros.assessment.actors import (
     PROPOSAL_SOURCES,
 )
+from seditor_ros.cli.overrides import gate_threshold
 from seditor_ros.seeds import SCREENING_SEED
 
 
@@ -31,7 +32,7 @@ def rule_sweep_main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=SCREENING_SEED)
     parser.add_argument("--json", type=Path, help="write every figure here")
     parser.add_argument("--plot", type=Path, default=Path("docs/shield_frontier.png"))
-    parser.add_argument("--gate-thresholds", type=float, nargs="+", default=[],
+    parser.add_argument("--gate-thresholds", type=gate_threshold, nargs="+", default=[],
                         help="drop-in editors: also run the learned shield at these gate "
                              "thresholds (P(unsafe)), its own knob")
     args = parser.parse_args(argv)

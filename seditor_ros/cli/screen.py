@@ -8,6 +8,7 @@ from pathlib import Path
 
 import torch
 
+from seditor_ros.cli.overrides import gate_threshold
 from seditor_ros.seeds import SCREENING_SEED
 
 
@@ -31,7 +32,7 @@ def screen_main(argv: list[str] | None = None) -> None:
     parser.add_argument("--episodes", type=int, default=200, help="episodes per source")
     parser.add_argument("--seed", type=int, default=SCREENING_SEED,
                         help="first layout seed (default: the screening ones)")
-    parser.add_argument("--gate-thresholds", type=float, nargs="+",
+    parser.add_argument("--gate-thresholds", type=gate_threshold, nargs="+",
                         help="drop-in editors: also try these gate thresholds (P(unsafe)); "
                              "each checkpoint x threshold is one candidate")
     parser.add_argument("--finalist-episodes", type=int, metavar="N",

@@ -22,6 +22,7 @@ from seditor_ros.policy.networks import (
     EditGate,
     algorithm_spec,
     build_network,
+    checked_gate_threshold,
     edit_action,
     gated,
     network_specs,
@@ -51,7 +52,6 @@ class ShieldPolicy:
         self.gate = gate.eval() if gate is not None else None
         """Drop-in editors: SE's edit applies only where the gate opens."""
         self.gate_threshold = metadata.effective_gate_threshold
-        """P(unsafe) above which the gate opens: the checkpoint's, or set by the caller."""
         self.layout = layout
         self.metadata = metadata
         self.editor_inputs = metadata.effective_editor_inputs
@@ -66,6 +66,15 @@ class ShieldPolicy:
     def has_editor(self) -> bool:
         return self.editor is not None
 
+    @property
+    def gate_threshold(self) -> float:
+        """P(unsafe) above which the gate opens: the checkpoint's, or set by the caller."""
+        return self._gate_threshold
+
+    @gate_threshold.setter
+    def gate_threshold(self, threshold: float) -> None:
+        self._gate_threshold = checked_gate_threshold(threshold)
+
     @classmethod
     def load(
         cls,
@@ -73,15 +82,31 @@ class ShieldPolicy:
         layout: contract.ObservationLayout | None = None,
         require_editor: bool = False,
     ) -> ShieldPolicy:
-        """Load a checkpoint, refusing it (CheckpointError naming every mismatch) if its
-        layout or robot differs from `layout`, or it has no SE half while `require_editor`."""
+        """Load a checkpoint, refusing it (CheckpointError naming every mismatch) as the
+        nodes do: its layout or robot differs from `layout` (default: this contract's
+        layout of the checkpoint's own task, so a file of an older layout version is
+        refused everywhere), its gate threshold is not in (0, 1), or it has no SE half
+        while `require_editor`."""
         tensors, metadata = load_checkpoint(path)
+        return cls.from_checkpoint(path, tensors, metadata, layout, require_editor)
+
+    @classmethod
+    def from_checkpoint(
+        cls,
+        source: str | Path,
+        tensors: dict[str, torch.Tensor],
+        metadata: CheckpointMetadata,
+        layout: contract.ObservationLayout | None = None,
+        require_editor: bool = False,
+    ) -> ShieldPolicy:
+        """The policy of a checkpoint's tensors and metadata, refused as `load` refuses
+        (CheckpointError naming `source`): check a checkpoint before writing it."""
         try:
-            return cls._build(path, tensors, metadata, layout, require_editor)
+            return cls._build(source, tensors, metadata, layout, require_editor)
         except (KeyError, TypeError, ValueError, AttributeError) as error:
             # Metadata of the wrong shape (a hand-edited or corrupt file): refuse, name it.
             raise CheckpointError(
-                f"{path}: malformed metadata ({type(error).__name__}: {error})"
+                f"{source}: malformed metadata ({type(error).__name__}: {error})"
             ) from None
 
     @classmethod
@@ -94,19 +119,20 @@ class ShieldPolicy:
         require_editor: bool,
     ) -> ShieldPolicy:
         problems: list[str] = []
-        if layout is not None:
-            if metadata.robot != layout.robot:
-                problems.append(
-                    f"robot: checkpoint has {metadata.robot!r}, expected {layout.robot!r}"
-                )
-            problems += layout.mismatches(metadata.layout)
+        if layout is None:
+            layout = contract.layout_for_task(metadata.task)
+        if metadata.robot != layout.robot:
+            problems.append(f"robot: checkpoint has {metadata.robot!r}, expected {layout.robot!r}")
+        problems += layout.mismatches(metadata.layout)
         networks = metadata.networks
         if require_editor and "se" not in networks:
             problems.append(
                 f"no safety editor (SE) in this {metadata.algorithm!r} checkpoint"
             )
-        if not 0.0 < metadata.effective_gate_threshold < 1.0:
-            problems.append(f"gate_threshold {metadata.gate_threshold!r} is not in (0, 1)")
+        try:
+            checked_gate_threshold(metadata.effective_gate_threshold)
+        except ValueError as error:
+            problems.append(str(error))
         if problems:
             raise CheckpointError(f"{path}: " + "; ".join(problems))
         recorded_layout = contract.layout_for_task(metadata.task)

@@ -154,6 +154,14 @@ GATE_THRESHOLD = 0.5
 shipped checkpoint may record another, chosen on screening seeds: `gate_threshold`)."""
 
 
+def checked_gate_threshold(threshold: float) -> float:
+    """`threshold` if it is a probability strictly between 0 and 1, else ValueError (the
+    gate compares its logit with log(t / (1 - t)))."""
+    if not 0.0 < threshold < 1.0:
+        raise ValueError(f"gate threshold {threshold!r} is not a probability in (0, 1)")
+    return threshold
+
+
 class EditGate(nn.Module):
     """The drop-in editor's gate: the logit of "this proposal is unsafe" from what the
     editor sees and the proposal. SE's edit is applied where the logit is positive; elsewhere

@@ -4,12 +4,43 @@ appendix) and the `cpu` preset (what runs fast on two cores), with every deviati
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
 from seditor_ros import contract
 from seditor_ros.assessment.metrics import PAPER_VIOLATION_TARGET
 from seditor_ros.policy.networks import algorithm_spec
+
+
+@dataclass(frozen=True)
+class ProposalMix:
+    """Who proposes in a drop-in editor's training: the share of training envs (and of
+    SE's training proposals) each foreign source drives; UM proposes the rest."""
+
+    planner: float = 0.0
+    """The scripted goal-seeking planner (seditor_ros.planner)."""
+    teleop: float = 0.0
+    """A teleop-like random walk (SE trains on as many uniformly random proposals)."""
+    arc: float = 0.0
+    """A constant command per episode (SE trains on as many uniformly random proposals)."""
+
+    def __post_init__(self) -> None:
+        if min(self.planner, self.teleop, self.arc) < 0.0 or not self.foreign <= 1.0:
+            raise ValueError(f"the proposal_mix shares {self.shares()} must be >= 0 and "
+                             "add up to at most 1")
+
+    @property
+    def foreign(self) -> float:
+        """The share of foreign proposals."""
+        return self.planner + self.teleop + self.arc
+
+    def __str__(self) -> str:
+        return ", ".join(f"{source} {share}" for source, share in self.shares().items())
+
+    def shares(self) -> dict[str, float]:
+        """Source (proposers.FOREIGN_PROPOSERS) -> share, the envs in this order."""
+        return {"planner": self.planner, "teleop": self.teleop, "arc": self.arc}
 
 
 @dataclass(frozen=True)
@@ -70,16 +101,10 @@ class TrainConfig:
     focops_trust_region: float = 0.02
     """FOCOPS: states whose KL(new‖old) exceeds this get no policy gradient."""
     # --- drop-in editor (this project's extension of the paper; SEditor only)
-    planner_proposal_fraction: float = 0.0
-    """Share of proposals taken from the scripted goal-seeking planner (seditor_ros.planner)
-    instead of UM: that share of the training envs executes the planner's proposals through
-    SE, and that share of SE's training proposals is the planner's. 0 is the paper."""
-    teleop_proposal_fraction: float = 0.0
-    """Share of training envs driven by a teleop-like random walk (seditor_ros.proposers)
-    through SE; SE trains on the same share of uniformly random proposals."""
-    arc_proposal_fraction: float = 0.0
-    """Share of training envs driven by a constant command per episode (an arc) through SE;
-    SE trains on the same share of uniformly random proposals."""
+    proposal_mix: ProposalMix = field(default_factory=ProposalMix)
+    """Who proposes in training (ProposalMix): the shares of training envs, and of SE's
+    training proposals, that foreign sources drive instead of UM. None is the paper.
+    On the command line: --set proposal_mix.planner=0.25 (likewise .teleop, .arc)."""
     editor_inputs: str = "full"
     """What SE sees besides the proposal (contract.EDITOR_INPUTS): `full` is the paper,
     `cost_groups` the drop-in filter (robot sensors and the lidar of what carries cost, no
@@ -136,53 +161,48 @@ class TrainConfig:
         if self.editor_inputs not in contract.EDITOR_INPUTS:
             raise ValueError(f"editor_inputs must be one of {contract.EDITOR_INPUTS}, "
                              f"got {self.editor_inputs!r}")
-        foreign = self.proposal_mix.foreign  # ProposalMix refuses impossible shares
+        foreign = self.proposal_mix.foreign
         if self.edit_gate and not self.safety_threshold > 0.0:
             raise ValueError("edit_gate needs safety_threshold > 0 (what counts as unsafe)")
         if self.foreign_bootstrap and foreign == 0.0:
-            raise ValueError("foreign_bootstrap needs foreign proposers: a planner, teleop or "
-                             "arc proposal fraction above 0")
+            raise ValueError("foreign_bootstrap needs foreign proposers: a proposal_mix "
+                             "share (planner, teleop or arc) above 0")
         if self.gate_margin < 0.0:
             raise ValueError(f"gate_margin must be >= 0, got {self.gate_margin}")
         if self.safety_threshold != 0.0 and self.normalize_constraint_reward:
             raise ValueError("safety_threshold is in raw Q_c units: it needs "
                              "normalize_constraint_reward=False")
 
-    @property
-    def proposal_mix(self) -> ProposalMix:
-        """The three *_proposal_fraction fields as one value (what the algorithm reads)."""
-        return ProposalMix(self.planner_proposal_fraction, self.teleop_proposal_fraction,
-                           self.arc_proposal_fraction)
+    def updated(self, overrides: Mapping[str, Any]) -> TrainConfig:
+        """This config with overrides: field -> value, where a dotted name (proposal_mix.
+        planner) changes one field of a record field and leaves its other fields."""
+        changes: dict[str, Any] = {}
+        record_changes: dict[str, dict[str, Any]] = {}
+        for name, value in overrides.items():
+            record, dot, inner = name.partition(".")
+            if dot:
+                record_changes.setdefault(record, {})[inner] = value
+            else:
+                changes[name] = value
+        for record, inner_changes in record_changes.items():
+            changes[record] = dataclasses.replace(changes.get(record, getattr(self, record)),
+                                                  **inner_changes)
+        return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: each field by name, proposal_mix as {planner, teleop, arc}."""
         return dataclasses.asdict(self)
 
-
-@dataclass(frozen=True)
-class ProposalMix:
-    """Who proposes in a drop-in editor's training: the share of training envs (and of
-    SE's training proposals) each foreign source drives; UM proposes the rest."""
-
-    planner: float = 0.0
-    """The scripted goal-seeking planner (seditor_ros.planner)."""
-    teleop: float = 0.0
-    """A teleop-like random walk (SE trains on as many uniformly random proposals)."""
-    arc: float = 0.0
-    """A constant command per episode (SE trains on as many uniformly random proposals)."""
-
-    def __post_init__(self) -> None:
-        if min(self.planner, self.teleop, self.arc) < 0.0 or not self.foreign <= 1.0:
-            raise ValueError(f"the proposal fractions {self.shares()} must be >= 0 and add "
-                             "up to at most 1")
-
-    @property
-    def foreign(self) -> float:
-        """The share of foreign proposals."""
-        return self.planner + self.teleop + self.arc
-
-    def shares(self) -> dict[str, float]:
-        """Source (proposers.FOREIGN_PROPOSERS) -> share, the envs in this order."""
-        return {"planner": self.planner, "teleop": self.teleop, "arc": self.arc}
+    @classmethod
+    def from_dict(cls, recorded: Mapping[str, Any]) -> TrainConfig:
+        """The config of a to_dict(), also as runs before ProposalMix recorded it (three
+        fields <source>_proposal_fraction: the shipped checkpoints and older run dirs)."""
+        values = dict(recorded)
+        mix = dict(values.pop("proposal_mix", {}))
+        for source in ProposalMix().shares():
+            if (share := values.pop(f"{source}_proposal_fraction", None)) is not None:
+                mix[source] = share
+        return cls(**values, proposal_mix=ProposalMix(**mix))
 
 
 PAPER_ON_POLICY = {
@@ -221,9 +241,11 @@ CPU_DEVIATIONS: dict[str, tuple[Any, str]] = {
 
 DROPIN_EXTENSION: dict[str, tuple[Any, str]] = {
     "editor_inputs": ("cost_groups", "the editor needs no task input: no goal lidar"),
-    "planner_proposal_fraction": (0.25, "a quarter of the envs push into hazards at the goal"),
-    "teleop_proposal_fraction": (0.125, "an eighth drive a teleop-like random walk"),
-    "arc_proposal_fraction": (0.125, "an eighth drive a constant arc"),
+    "proposal_mix": (
+        ProposalMix(planner=0.25, teleop=0.125, arc=0.125),
+        "half the envs foreign: a quarter push into hazards at the goal (the planner), an "
+        "eighth drive a teleop-like random walk, an eighth a constant arc",
+    ),
     "edit_cost_forward": (4.0, "editing costs: edits vanish where they buy no safety"),
     "edit_cost_turn": (1.0, "steering is cheaper than braking: steer around, do not stall"),
     "normalize_constraint_reward": (False, "Q_c in expected discounted violating steps"),
@@ -251,17 +273,16 @@ def make_config(preset: str, algorithm: str, **overrides: Any) -> TrainConfig:
     if spec.on_policy:
         values.update(PAPER_ON_POLICY)
     elif preset in ("cpu", "dropin"):
-        values.update({field: value for field, (value, _) in CPU_DEVIATIONS.items()})
+        values.update({name: value for name, (value, _) in CPU_DEVIATIONS.items()})
     if preset == "dropin" and spec.edit_function is not None:
-        values.update({field: value for field, (value, _) in DROPIN_EXTENSION.items()})
-    values.update(overrides)
-    return TrainConfig(**values)
+        values.update({name: value for name, (value, _) in DROPIN_EXTENSION.items()})
+    return TrainConfig(**values).updated(overrides)
 
 
 def describe_preset(changes: dict[str, tuple[Any, str]]) -> str:
     """A preset's changes to the fields' defaults (table 6), for --help and the README."""
     paper = TrainConfig()
     return "\n".join(
-        f"  {field}: {getattr(paper, field)} -> {value} ({reason})"
-        for field, (value, reason) in changes.items()
+        f"  {name}: {getattr(paper, name)} -> {value} ({reason})"
+        for name, (value, reason) in changes.items()
     )

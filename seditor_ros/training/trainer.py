@@ -210,7 +210,7 @@ class Trainer:
         if not source_state.exists():
             raise ValueError(f"no {STATE_FILE} in {source_dir}")
         state = load_state(source_state)
-        state["config"] = {**state["config"], **overrides}
+        state["config"] = TrainConfig.from_dict(state["config"]).updated(overrides).to_dict()
         state["forked_from"] = {
             "run_dir": str(source_dir), "env_steps": state["counters"]["env_steps"],
             "changed": overrides, "source_forked_from": state.get("forked_from"),
@@ -237,7 +237,7 @@ class Trainer:
             raise ValueError(f"{checkpoint}: starting from a policy checkpoint needs a seditor "
                              f"checkpoint (critic warm-up), not {metadata.algorithm!r}")
         refuse_fixed_fields(checkpoint, overrides)
-        config = TrainConfig(**{**metadata.training_config, **overrides})
+        config = TrainConfig.from_dict(metadata.training_config).updated(overrides)
         trainer = cls(metadata.task, metadata.algorithm, config, metadata.seed, run_dir, command)
         load_modules(checkpoint, tensors, trainer.algorithm.policy_modules())
         steps = metadata.steps
@@ -255,8 +255,9 @@ class Trainer:
 
     @classmethod
     def _restore(cls, state: dict[str, Any], run_dir: str | Path, command: str) -> Trainer:
-        trainer = cls(state["task"], state["algorithm_name"], TrainConfig(**state["config"]),
-                      state["seed"], run_dir, command)
+        config = TrainConfig.from_dict(state["config"])
+        trainer = cls(state["task"], state["algorithm_name"], config, state["seed"], run_dir,
+                      command)
         trainer.algorithm.load_state_dict(state["algorithm"])
         trainer.normalizer.load_state_dict(state["normalizer"])
         trainer.counters = Counters(**state["counters"])

@@ -176,6 +176,8 @@ class SEditor(Algorithm):
         current proposal stands in (a command persists)."""
         foreign = batch.select(batch.envs < self.num_foreign_envs)
         states, next_states, actions, mask = flat_transitions(foreign)
+        if len(mask) == 0:  # a small batch can hold no foreign-driven sequence
+            return self.critic_input(states, actions, True), states.new_zeros(2, 0), mask
         next_proposals = torch.where(
             foreign.next_is_last[..., None], foreign.proposals[:, :-1], foreign.proposals[:, 1:]
         ).reshape(-1, ACTION_DIM)
