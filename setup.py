@@ -39,6 +39,7 @@ setup(
             "seditor-rule-sweep = seditor_ros.cli.rule_sweep:rule_sweep_main",
             "seditor-ship = seditor_ros.cli.ship:ship_main",
             "seditor-sweep = seditor_ros.cli.sweep:sweep_main",
+            "seditor-report = seditor_ros.cli.report:report_main",
         ],
     },
 )

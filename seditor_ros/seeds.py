@@ -116,10 +116,13 @@ def block_uses(path: Path | None = None) -> list[BlockUse]:
 
 
 def claim_fresh_block(report: str, path: Path | None = None) -> BlockUse:
-    """The lowest block no report has used, recorded as used by `report` (atomically, in
-    `path`, default REGISTRY)."""
+    """The block `report` claimed before (every row of one report shares its layouts),
+    else the lowest block no report has used, recorded as used by `report` (atomically,
+    in `path`, default REGISTRY)."""
     path = REGISTRY if path is None else path
     uses = block_uses(path)
+    if earlier := next((use for use in uses if use.report == report), None):
+        return earlier
     used = {use.block for use in uses}
     fresh = next((block for block in range(HELD_OUT_BLOCKS) if block not in used), None)
     if fresh is None:

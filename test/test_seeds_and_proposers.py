@@ -87,6 +87,7 @@ def test_held_out_blocks_are_claimed_once_each_lowest_fresh_first(tmp_path) -> N
     first = seeds.claim_fresh_block("report A", registry)
     second = seeds.claim_fresh_block("report B", registry)
     assert (first.block, second.block) == (0, 1) and second.seed == 20_010
+    assert seeds.claim_fresh_block("report A", registry) == first  # its rows share a block
     assert [use.report for use in seeds.block_uses(registry)] == ["report A", "report B"]
     for block in (0, 1, 999):
         assert seeds.held_out_block(seeds.block_seed(block)) == block

@@ -51,6 +51,9 @@ class Episode:
     violating_acted_steps: int = 0
     """Violating steps whose executed action differed from the proposal at all: the shield
     acted (for a gated editor: its gate was open) and the step still violated."""
+    index: int = 0
+    """Which episode of its evaluation it is (run_episodes: env i plays i, i + envs, ...),
+    so a longer evaluation's first episodes are a shorter one's on as many envs."""
 
 
 def wilson_interval(successes: int, trials: int) -> tuple[float, float]:

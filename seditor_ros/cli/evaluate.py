@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import shlex
 import sys
 from pathlib import Path
 
@@ -23,9 +24,11 @@ from seditor_ros.assessment.metrics import (
     CLEAR_DISTANCE,
     EDIT_THRESHOLD,
     SWU_DEFINITION,
+    Episode,
     compare_to_unshielded,
     summarize,
 )
+from seditor_ros.assessment.results import make_row, relative_to_checkout, save_row
 from seditor_ros.assessment.video import record_episode, save_animation, side_by_side
 from seditor_ros.cli.overrides import gate_threshold, parse_overrides
 from seditor_ros.policy.inference import ShieldPolicy
@@ -74,15 +77,20 @@ def eval_main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=HELD_OUT_SEED,
                         help="seed of the first episode layouts (default: the held-out ones)")
     parser.add_argument("--fresh-block", metavar="REPORT",
-                        help="evaluate on the first held-out block no report has used, and "
-                             "record it in results/held_out_blocks.json as used by REPORT "
-                             "(instead of --seed)")
+                        help="evaluate on REPORT's held-out block (instead of --seed): the "
+                             "block it claimed before, else the first block no report has "
+                             "used, recorded in results/held_out_blocks.json as used by REPORT")
     parser.add_argument("--video", type=Path,
                         help="write the first episode, shielded and unshielded side by side, "
                              "as a GIF (or an MP4 if PATH ends in .mp4): proposal and "
                              "executed arrows, lidar hits, edits")
     parser.add_argument("--video-steps", type=int, help="cap the animated episode's steps")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
+    parser.add_argument("--record", type=Path, metavar="ROW.json",
+                        help="also write the row as data (assessment.results: the summary, the "
+                             "command, the checkpoint's hash, every episode), e.g. "
+                             "results/PointGoal1/planner-learned.json; seditor-report makes "
+                             "the documents' tables from such files")
     parser.add_argument("--reference-success", type=float,
                         help="success rate of unconstrained SAC at the same budget (for SWU)")
     parser.add_argument("--proposals", choices=PROPOSAL_SOURCES, default="policy",
@@ -131,11 +139,13 @@ def eval_main(argv: list[str] | None = None) -> None:
     def actor(shield: str) -> Actor:
         return shield_actor(policy, args.proposals, shield, args.seed, rule_parameters)
 
-    def evaluate(shield: str) -> dict:
-        return summarize(run_episodes(actor(shield), task, args.episodes, args.seed),
-                         args.reference_success, policy.metadata.violation_target)
+    def evaluate(shield: str) -> tuple[dict, list[Episode]]:
+        episodes = run_episodes(actor(shield), task, args.episodes, args.seed)
+        return summarize(episodes, args.reference_success,
+                         policy.metadata.violation_target), episodes
 
-    summary = evaluate(shield)
+    summary, episodes = evaluate(shield)
+    unshielded_episodes = None
     summary.update(checkpoint=str(args.checkpoint), task=task,
                    algorithm=policy.metadata.algorithm, steps_trained=policy.metadata.steps,
                    editor_inputs=policy.editor_inputs, seed=args.seed, proposals=args.proposals,
@@ -144,7 +154,7 @@ def eval_main(argv: list[str] | None = None) -> None:
     if rule_parameters is not None:
         summary["rule_parameters"] = dataclasses.asdict(rule_parameters)
     if shield != "none" and not args.no_baseline:
-        summary["unshielded"] = evaluate("none")
+        summary["unshielded"], unshielded_episodes = evaluate("none")
         summary.update(compare_to_unshielded(summary, summary["unshielded"]))
     if args.video:
         # The evaluation's first episode (env 0 starts from --seed), with and without shield.
@@ -154,6 +164,10 @@ def eval_main(argv: list[str] | None = None) -> None:
         save_animation(side_by_side(traces, titles[: len(traces)]), args.video,
                        fps=1.0 / policy.layout.robot_spec.control_dt, every=VIDEO_EVERY)
         summary["video"] = str(args.video)
+    if args.record:
+        command = shlex.join(["seditor-eval", *map(relative_to_checkout, argv or sys.argv[1:])])
+        save_row(args.record, make_row(command, args.checkpoint, summary, episodes,
+                                       unshielded_episodes))
     if args.json:
         print(json.dumps(summary, indent=2))
         return
