@@ -258,3 +258,14 @@ def test_sim_time_jumping_back_and_ahead_keeps_the_robot_commanded(ros, checkpoi
     # Never silent: a proposal every 20 ms, or the fail-safe's zeros at 20 Hz.
     assert gaps.max() < 0.5, (gaps.max(), robot.summary(expected))
     assert time.monotonic() - received[-1] < 0.5
+    # The frame stack restarts on the backward jump: the new phase's edit at once, after at
+    # most one edit of the previous phase still in flight. On the forward jump it keeps its
+    # frames and fills: edits of a mixed stack (at most frame_stack of them) come first.
+    def other_edits(phase: int) -> list[Arrival]:
+        return [arrival for arrival in robot.arrivals if arrival.phase == phase
+                and arrival.action.any() and not np.array_equal(arrival.action, expected[phase])]
+
+    back, ahead = other_edits(1), other_edits(2)
+    summary = robot.summary(expected)
+    assert len(back) <= 1 and all(np.array_equal(a.action, expected[0]) for a in back), summary
+    assert 1 <= len(ahead) <= policy.editor_layout.frame_stack, summary

@@ -252,10 +252,10 @@ with two other test runs beside it; diagnostics come at 2 Hz; an edit takes mill
 
 
 def documented_commands() -> dict[str, list[list[str]]]:
-    """The README's `ros2 run seditor_ros ...` lines, as console-script argument lists,
+    """The docs/using.md's `ros2 run seditor_ros ...` lines, as console-script argument lists,
     grouped by the params file they use."""
-    lines = re.findall(r"^ros2 run seditor_ros (.+)$", (REPOSITORY / "README.md").read_text(),
-                       flags=re.MULTILINE)
+    lines = re.findall(r"^ros2 run seditor_ros (.+)$",
+                       (REPOSITORY / "docs" / "using.md").read_text(), flags=re.MULTILINE)
     groups: dict[str, list[list[str]]] = {}
     for line in lines:
         arguments = shlex.split(line)

@@ -32,11 +32,38 @@ def test_seed_spaces_are_disjoint_within_and_across_training_seeds() -> None:
         assert not set(a["training"]) & (set(b["screening"]) | set(b["held_out"]))
 
 
-def test_the_trainer_uses_its_spaces_and_refuses_out_of_range_seeds() -> None:
+def test_the_trainer_uses_its_spaces_and_refuses_out_of_range_seeds(tmp_path, monkeypatch) -> None:
+    """A real run of seed 7, resumed once: every env it resets (training, periodic
+    evaluation) starts from a generator of seed 7's own spaces, a resume from fresh ones."""
+    from seditor_ros.envs import EnvPool
+    from seditor_ros.training.config import make_config
+    from seditor_ros.training.trainer import Trainer
+
+    generators: list[range] = []
+    reset = EnvPool.reset
+
+    def recording_reset(pool: EnvPool, seed: int):
+        generators.append(range(seed, seed + pool.num_envs))
+        return reset(pool, seed)
+
+    monkeypatch.setattr(EnvPool, "reset", recording_reset)
+    config = make_config("cpu", "sac-lag", num_envs=2, initial_random_steps=40, batch_size=4,
+                         sequence_length=2, eval_interval=40, eval_episodes=2,
+                         checkpoint_interval=40, log_interval=40, replay_capacity=1000,
+                         bfloat16=False)
+    Trainer("PointGoal1", "sac-lag", config, seed=7, run_dir=tmp_path).train(40, progress=False)
+    Trainer.resume(tmp_path).train(80, progress=False)
     space = seeds.seed_spaces(7)
+    training = [used for used in generators if used[0] in space["training"]]
+    evaluation = [used for used in generators if used[0] in space["periodic_evaluation"]]
+    assert len(training) + len(evaluation) == len(generators)  # nothing else
+    assert [used[0] for used in training] == [seeds.training_seed(7, 0), seeds.training_seed(7, 1)]
+    assert all(set(used) <= set(space["training"]) for used in training)
+    assert evaluation and all(used == range(seeds.periodic_evaluation_seed(7),
+                                            seeds.periodic_evaluation_seed(7) + 2)
+                              for used in evaluation)
     last_env = seeds.training_seed(7, seeds.MAX_RESUMES - 1) + seeds.MAX_ENVS - 1
-    assert seeds.training_seed(7, 0) in space["training"] and last_env in space["training"]
-    assert seeds.periodic_evaluation_seed(7) in space["periodic_evaluation"]
+    assert last_env in space["training"]
     with pytest.raises(ValueError, match=r"training seeds are 0 \.\. 999"):
         seeds.training_seed(1000, 0)
     with pytest.raises(ValueError, match="resumes"):

@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 from PIL import Image
+from test_nodes_support import random_checkpoint
 
 from seditor_ros.cli.evaluate import eval_main
 from seditor_ros.cli.plot import plot_main
@@ -110,11 +111,12 @@ def test_eval_shields_a_foreign_proposer_or_runs_it_alone(tmp_path, capsys, chec
     from seditor_ros.assessment.metrics import summarize
 
     results = {}
+    seed = 13  # the planner's first 3 episodes of seed 13 violate (16 steps): rules can cut
     for shield in ("none", "learned", "rule"):
-        eval_main(["--checkpoint", str(checkpoint), "--episodes", "3", "--seed", "7",
+        eval_main(["--checkpoint", str(checkpoint), "--episodes", "3", "--seed", str(seed),
                    "--proposals", "planner", "--shield", shield, "--json"])
         results[shield] = json.loads(capsys.readouterr().out)
-    planner_alone = summarize(run_episodes(planner_actor(), "PointGoal1", 3, seed=7))
+    planner_alone = summarize(run_episodes(planner_actor(), "PointGoal1", 3, seed=seed))
     off, on, rule = results["none"], results["learned"], results["rule"]
     assert off["proposals"] == "planner" and off["shield"] == "none" and "unshielded" not in off
     assert off["steps"] == planner_alone["steps"]
@@ -131,7 +133,7 @@ def test_eval_shields_a_foreign_proposer_or_runs_it_alone(tmp_path, capsys, chec
     # The rule shield behind the same planner: the same baseline, fewer violations.
     assert rule["unshielded"]["steps"] == planner_alone["steps"]
     assert rule["rule_parameters"]["time_before_collision"] > 0
-    assert rule["violations"] < planner_alone["violations"] or planner_alone["violations"] == 0
+    assert planner_alone["violations"] > 0 and rule["violations"] < planner_alone["violations"]
 
 
 def test_the_chained_shield_is_the_rule_shield_on_the_editors_output(checkpoint) -> None:
@@ -316,17 +318,20 @@ def test_screen_tries_gate_thresholds_and_ship_records_the_choice(tmp_path, caps
     from seditor_ros.cli.ship import ship_main
     from seditor_ros.policy.inference import ShieldPolicy
 
-    gated = tmp_path / "gated.safetensors"
-    save_initial_checkpoint(gated, "PointGoal1", seed=0, edit_gate=True)
+    gated = random_checkpoint(tmp_path, edit_gate=True)  # an SE that edits, a gate of noise
     out = tmp_path / "screen.json"
     screen_main([str(gated), "--episodes", "2", "--seed", "5", "--gate-thresholds", "0.999",
                  "0.001", "--json", str(out)])
     screened = json.loads(out.read_text())
     closed, wide_open = screened["results"]
     assert (closed["gate_threshold"], wide_open["gate_threshold"]) == (0.999, 0.001)
-    # A fresh gate says ~0.5: at 0.999 it never opens, so the fresh (zero) edit never applies
-    # either way; the planner runs as alone at both thresholds.
-    assert closed["rows"]["planner"]["steps"] == screened["alone"]["planner"]["steps"]
+    # The noisy gate's P(unsafe) stays well inside (0.001, 0.999): at 0.999 it never opens
+    # and the planner runs exactly as alone; at 0.001 it always opens and SE's edits apply.
+    alone = screened["alone"]["planner"]
+    assert closed["rows"]["planner"]["steps"] == alone["steps"]
+    assert closed["rows"]["planner"]["mean_edit"] == 0.0
+    assert wide_open["rows"]["planner"]["mean_edit"] > 0.05
+    assert wide_open["rows"]["planner"]["steps"] != alone["steps"]
     shipped = tmp_path / "models" / "PointGoal1.safetensors"
     ship_main([str(gated), "--out", str(shipped), "--gate-threshold", "0.3",
                "--selection", "test"])
@@ -346,8 +351,6 @@ def test_screen_tries_gate_thresholds_and_ship_records_the_choice(tmp_path, caps
 def test_rule_sweep_tunes_the_rule_shield_beside_the_learned_one(
     tmp_path, capsys, monkeypatch
 ) -> None:
-    from test_nodes_support import random_checkpoint
-
     from seditor_ros.assessment import rule_sweep
     from seditor_ros.cli.rule_sweep import rule_sweep_main
 

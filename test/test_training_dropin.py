@@ -104,8 +104,12 @@ def test_a_margin_gate_opens_only_where_editing_helps() -> None:
     absolute = editor(safety_threshold=1e-6)
     own = torch.zeros(256, dtype=torch.bool)
     assert 0.1 < absolute.gate_labels(states, proposals, own).mean() < 0.9  # fresh critics: ±
-    margin = editor(safety_threshold=1e-6, gate_margin=0.1)
+    margin = editor(safety_threshold=1e-6, gate_margin=1e-4)
     margin.critics.load_state_dict(absolute.critics.state_dict())
+    with torch.no_grad():  # an SE whose edits differ widely from the proposals
+        margin.se.head.weight.normal_(0.0, 1.0)
+    # Labels open where the edit lowers the critics' risk, and only there.
+    assert 0.1 < margin.gate_labels(states, proposals, own).mean() < 0.9
     with torch.no_grad():  # SE's deterministic Δa = 0: the edit is the proposal
         margin.se.head.weight.zero_()
         margin.se.head.bias.zero_()
@@ -160,10 +164,30 @@ def test_foreign_bootstrap_values_what_the_source_proposes_next() -> None:
 
 
 def test_foreign_bootstrap_trains_on_every_transition_and_again_behind_foreign_sources() -> None:
-    algorithm = editor(foreign_bootstrap=True)
-    metrics = algorithm.update(sequences([0, 1, 20, 30]))
-    assert np.isfinite(metrics["q/constraint_foreign"]) and np.isfinite(metrics["loss/critic"])
-    assert "q/constraint_foreign" not in editor().update(sequences([0, 1, 20, 30]))
+    """The same transitions, once from foreign-driven envs (0, 1) and once relabelled as
+    UM-driven (20, 21): with foreign_bootstrap the critics learn something else from the
+    first (the second pass at flag 1), without it exactly the same."""
+    torch.manual_seed(0)
+    batch = sequences([0, 1, 20, 30])
+    relabelled = copy.deepcopy(batch)
+    relabelled.envs = torch.tensor([20, 21, 20, 30])
+
+    def critics_after_one_update(source: SequenceBatch, **overrides) -> list[torch.Tensor]:
+        algorithm = editor(**overrides)
+        torch.manual_seed(1)
+        metrics = algorithm.update(copy.deepcopy(source))
+        assert np.isfinite(metrics["loss/critic"])
+        return [tensor.clone() for tensor in algorithm.critics.state_dict().values()]
+
+    def same(a: list[torch.Tensor], b: list[torch.Tensor]) -> bool:
+        return all(torch.equal(x, y) for x, y in zip(a, b, strict=True))
+
+    assert not same(critics_after_one_update(batch, foreign_bootstrap=True),
+                    critics_after_one_update(relabelled, foreign_bootstrap=True))
+    assert same(critics_after_one_update(batch), critics_after_one_update(relabelled))
+    metrics = editor(foreign_bootstrap=True).update(batch)
+    assert np.isfinite(metrics["q/constraint_foreign"])
+    assert "q/constraint_foreign" not in editor().update(batch)
 
 
 def test_a_batch_without_foreign_driven_sequences_trains_the_critics_once() -> None:

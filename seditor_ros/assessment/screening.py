@@ -2,7 +2,7 @@
 source on the same layouts, and the rule that picks a snapshot (`seditor-screen`).
 
 Decide on screening seeds (seeds.SCREENING_SEED), report on held-out ones: the same code
-measures both, so the table in docs/results.md and the choice of a shipped snapshot cannot
+measures both, so the reported tables and the choice of a shipped snapshot cannot
 drift apart.
 """
 
@@ -183,7 +183,7 @@ far they miss it comes first: a small saving in clear steps edited must not buy 
 the violations. The planner's violating steps come before the clear-edited share: every
 candidate that gets this far already edits at most 5 % of clear steps, and the comparison
 with the rule shield behind the planner is matched only at zero violations. The own-UM rate
-settles candidates that tie on all of that. (docs/results.md records the screenings that led
+settles candidates that tie on all of that. (docs/journal/ records the screenings that led
 to this order.)"""
 
 

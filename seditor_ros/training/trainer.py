@@ -229,7 +229,7 @@ class Trainer:
         randomises trained actors soon after the warm-up). The env-step count continues from
         the checkpoint's, and for `critic_warmup_steps` only the critics learn. Fresh critics
         that have seen only a safe editor's rollouts can mislead it: measure the result on
-        screening seeds before trusting it (docs/results.md has what was tried)."""
+        screening seeds before trusting it (docs/journal/ has what was tried)."""
         tensors, metadata = load_checkpoint(checkpoint)
         if metadata.training_config is None:
             raise CheckpointError(f"{checkpoint}: metadata lacks training_config")
