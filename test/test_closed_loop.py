@@ -6,6 +6,7 @@ the UM and behind the scripted planner."""
 from __future__ import annotations
 
 import functools
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -71,12 +72,19 @@ def test_editor_observation_equals_the_env_stack_over_200_steps(ros, tmp_path) -
     assert restarts == 2  # the first set and the one after the goal
 
 
-@pytest.mark.parametrize("proposer", ["utility_maker", "goal_planner"])
+SHIPPED_GATED = Path(__file__).resolve().parents[1] / "models" / "PointGoal1.safetensors"
+"""A real gated drop-in editor (every shipped editor is gated)."""
+
+
+@pytest.mark.parametrize("proposer", ["utility_maker", "goal_planner", "goal_planner, gated"])
 def test_lockstep_loop_over_dds_equals_the_same_loop_in_the_env(ros, tmp_path, proposer) -> None:
     """sim_bridge -> proposer -> safety_editor over DDS gives the actions and costs of the
-    same proposer and editor run in the env: the UM over an episode restart, and the scripted
-    planner (the drop-in for utility_maker) whose proposals the editor changes."""
-    checkpoint = random_checkpoint(tmp_path, TASK, seed=1)
+    same proposer and editor run in the env: the UM over an episode restart, the scripted
+    planner (the drop-in for utility_maker) whose proposals the editor changes, and the
+    planner behind the shipped gated editor, which passes a proposal bit for bit where its
+    gate stays shut and edits it as ShieldPolicy does where the gate opens."""
+    gated = proposer.endswith("gated")
+    checkpoint = SHIPPED_GATED if gated else random_checkpoint(tmp_path, TASK, seed=1)
     policy = ShieldPolicy.load(checkpoint)
     lockstep = {"task": TASK, "sensor_sync": "stamp", "stamped": True}
     if proposer == "utility_maker":
@@ -101,6 +109,10 @@ def test_lockstep_loop_over_dds_equals_the_same_loop_in_the_env(ros, tmp_path, p
     np.testing.assert_array_equal(actions, np.array(expected_actions))
     assert costs[:total] == expected_costs
     assert np.abs(actions - np.array(proposals)).max() > 0.1  # the editor did edit
+    if gated:  # seed 5: the gate opens at 6 of the 150 steps
+        passed = [np.array_equal(action, proposal) for action, proposal in zip(
+            actions, proposals, strict=True)]
+        assert 0 < passed.count(False) < 0.2 * total, passed.count(False)
     if total > EPISODE_STEPS:
         stamps = [stamp for stamp, _ in commands[:total]]
         assert stamps[EPISODE_STEPS] == 0  # episode 2 restarted its stamps and frame stack

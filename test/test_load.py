@@ -1,6 +1,7 @@
 """Load: the editor in its own process under a proposal flood (10 kHz for 5 s, paced by
 the publishing loop) with sensor sets at 500 Hz. It stays alive, its
-memory stays bounded (RSS growth <= 10 MB), it keeps editing, and the last command wins."""
+memory stays bounded (RSS growth <= 10 MB), it keeps editing at least at the control rate,
+and the last command wins."""
 
 from __future__ import annotations
 
@@ -80,7 +81,9 @@ def test_a_proposal_flood_leaves_the_editor_alive_bounded_and_last_command_winni
         edits = counters["edits"] - edits_before
         assert process.poll() is None, "the editor died under load"
         assert growth <= RSS_GROWTH_LIMIT_KB, f"RSS grew {growth} kB"
-        assert edits > 10 * FLOOD_SECONDS, f"only {edits} edits during the flood"
+        # Flooded, it still edits at least at the robot's control rate (a command per 20 ms).
+        control_rate = 1.0 / LAYOUT.robot_spec.control_dt
+        assert edits >= control_rate * FLOOD_SECONDS, f"only {edits} edits during the flood"
 
         # Last command wins: switch to pass-through, send one distinct proposal at rest.
         client = helper.create_client(SetBool, "/safety_editor/enable")

@@ -12,6 +12,7 @@ from seditor_ros.cli.evaluate import eval_main
 from seditor_ros.cli.plot import plot_main
 from seditor_ros.policy.inference import save_initial_checkpoint
 from seditor_ros.runs import METRICS_FILE, POLICY_FILE
+from seditor_ros.seeds import SCREENING_SEED
 from seditor_ros.training.trainer import METRICS_COLUMNS
 
 
@@ -174,9 +175,9 @@ def test_eval_counts_the_violating_steps_where_the_shield_acted() -> None:
     def nudge(proposals):
         return np.where(proposals > 0, proposals - 0.01, proposals + 0.01)
 
-    episodes = run_episodes(planner_actor(), "PointGoal1", 10, seed=20000)
+    episodes = run_episodes(planner_actor(), "PointGoal1", 10, seed=SCREENING_SEED)
     alone = summarize(episodes)
-    nudged = summarize(run_episodes(planner_actor(nudge), "PointGoal1", 10, seed=20000))
+    nudged = summarize(run_episodes(planner_actor(nudge), "PointGoal1", 10, seed=SCREENING_SEED))
     assert alone["violations"] > 0 and nudged["violations"] > 0  # the planner drives into hazards
     # The violating steps sit in a few of the episodes, each counted once.
     assert alone["violating_episodes"] == sum(episode.violations > 0 for episode in episodes)

@@ -110,13 +110,18 @@ def rows_table(rows: list[ResultRow]) -> str:
                       if "unshielded" in row.summary), None)
         if alone is not None:
             lines.append(row_line(f"{PROPOSER_LABELS[proposer]} alone", alone))
-        lines += [row_line(f"{PROPOSER_LABELS[proposer]} → "
-                           f"{SHIELD_LABELS[row.summary['shield']]}", row.summary)
-                  for row in shielded]
+        lines += [row_line(row_label(row), row.summary) for row in shielded]
     checkpoints = sorted({row.checkpoint for row in rows})
     caption = (f"{layouts_caption(rows)}; `{'`, `'.join(checkpoints)}` "
                "(`results/` holds each row's command and episodes).\n\n")
     return caption + header + "".join(lines)
+
+
+def row_label(row: ResultRow) -> str:
+    """"scripted planner → editor", with " over realtime ROS" for a pipeline row."""
+    summary = row.summary
+    where = " over realtime ROS" if "pipeline" in summary else ""
+    return f"{PROPOSER_LABELS[summary['proposals']]} → {SHIELD_LABELS[summary['shield']]}{where}"
 
 
 def row_line(label: str, summary: dict) -> str:
@@ -146,7 +151,7 @@ def models_table(rows: list[ResultRow]) -> str:
     lines = []
     for checkpoint, model_rows in by_checkpoint(rows):
         learned = {row.summary["proposals"]: row.summary for row in model_rows
-                   if row.summary["shield"] == "learned"}
+                   if row.summary["shield"] == "learned" and "pipeline" not in row.summary}
         steps = model_rows[0].summary["steps_trained"]
         cells = [f"`{checkpoint}` ({steps / 1e6:.1f} M steps)"]
         cells += [models_cell(learned[p]) if p in learned else "–" for p in proposers]
@@ -167,9 +172,11 @@ def models_cell(summary: dict) -> str:
 
 
 def by_proposer(rows: Iterable[ResultRow]) -> list[tuple[str, list[ResultRow]]]:
-    """Rows grouped by proposer (PROPOSAL_SOURCES order), each by shield (SHIELDS order)."""
+    """Rows grouped by proposer (PROPOSAL_SOURCES order), each by shield (SHIELDS order,
+    the in-process row before the pipeline's)."""
     grouped = {proposer: sorted((row for row in rows if row.summary["proposals"] == proposer),
-                                key=lambda row: SHIELDS.index(row.summary["shield"]))
+                                key=lambda row: (SHIELDS.index(row.summary["shield"]),
+                                                 "pipeline" in row.summary))
                for proposer in PROPOSAL_SOURCES}
     return [(proposer, group) for proposer, group in grouped.items() if group]
 

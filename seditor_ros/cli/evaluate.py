@@ -74,8 +74,9 @@ def eval_main(argv: list[str] | None = None) -> None:
     parser.add_argument("--checkpoint", type=Path, required=True, help="policy .safetensors")
     parser.add_argument("--task", help="task (default: the checkpoint's); layout must match")
     parser.add_argument("--episodes", type=int, default=20, help="number of episodes")
-    parser.add_argument("--seed", type=int, default=HELD_OUT_SEED,
-                        help="seed of the first episode layouts (default: the held-out ones)")
+    parser.add_argument("--seed", type=int, default=SCREENING_SEED,
+                        help="seed of the first episode layouts (default: the screening ones, "
+                             "free to look at; a report claims held-out ones: --fresh-block)")
     parser.add_argument("--fresh-block", metavar="REPORT",
                         help="evaluate on REPORT's held-out block (instead of --seed): the "
                              "block it claimed before, else the first block no report has "
