@@ -1,0 +1,88 @@
+"""Results are data: the documents' tables are what seditor-report writes from the committed
+result rows, each row describes the checkpoint file that is committed, and a stored row's
+first episodes come out the same when run again."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+import torch
+
+from seditor_ros.assessment import report
+from seditor_ros.assessment.metrics import summarize
+from seditor_ros.assessment.results import (
+    REPOSITORY,
+    RESULTS_DIR,
+    file_sha256,
+    load_row,
+    rerun,
+    save_row,
+)
+from seditor_ros.seeds import block_uses, held_out_block
+
+ROWS = sorted(path for path in RESULTS_DIR.glob("*/*.json"))
+RERUN_EPISODES = 10
+"""One episode per evaluation env: the first episode of each of the row's ten generators."""
+
+
+def test_every_documents_tables_are_what_seditor_report_writes() -> None:
+    stale = report.stale_tables()
+    assert not stale, f"run seditor-report: {stale}"
+    marked = [path for path in report.documents() if report.MARKED_TABLE.search(path.read_text())]
+    assert REPOSITORY / "README.md" in marked
+
+
+def test_a_changed_number_or_row_makes_the_table_stale(tmp_path) -> None:
+    (tmp_path / "results" / "x").mkdir(parents=True)
+    row = load_row(ROWS[0])
+    save_row(tmp_path / "results" / "x" / "a.json", row)
+    (tmp_path / "README.md").write_text(
+        "<!-- seditor-report rows results/x/*.json -->\n<!-- /seditor-report -->\n")
+    written = report.regenerate((tmp_path / "README.md").read_text(), tmp_path)
+    assert f"{row.summary['violations']:,} of {row.summary['steps']:,}" in written
+    (tmp_path / "README.md").write_text(written)
+    assert report.stale_tables(tmp_path) == []
+    (tmp_path / "README.md").write_text(written.replace(" of ", " out of ", 1))
+    assert len(report.stale_tables(tmp_path)) == 1
+    (tmp_path / "README.md").write_text(written)
+    changed = dataclasses.replace(row, summary={**row.summary, "violations": -1})
+    save_row(tmp_path / "results" / "x" / "a.json", changed)
+    assert len(report.stale_tables(tmp_path)) == 1
+
+
+def test_a_table_refuses_rows_on_different_layouts(tmp_path) -> None:
+    (tmp_path / "results" / "x").mkdir(parents=True)
+    row = load_row(ROWS[0])
+    save_row(tmp_path / "results" / "x" / "a.json", row)
+    save_row(tmp_path / "results" / "x" / "b.json", dataclasses.replace(
+        row, summary={**row.summary, "seed": row.summary["seed"] + 1}))
+    with pytest.raises(ValueError, match="different layouts"):
+        report.load_rows("results/x/*.json", tmp_path)
+
+
+@pytest.mark.parametrize("path", ROWS, ids=[str(path.relative_to(RESULTS_DIR)) for path in ROWS])
+def test_each_row_describes_the_committed_checkpoint_on_a_recorded_block(path: Path) -> None:
+    row = load_row(path)
+    assert row.checkpoint_sha256 == file_sha256(REPOSITORY / row.checkpoint), (
+        f"{row.checkpoint} changed since {path.name} was measured: measure it again")
+    block = held_out_block(row.summary["seed"])
+    assert block is not None, "a reported row is on held-out layouts"
+    assert block in {use.block for use in block_uses()}, "its block is recorded as used"
+    # The stored episodes are the ones summarised.
+    recomputed = summarize(row.episode_records)
+    for key in ("episodes", "steps", "violations", "violating_episodes", "stuck_episodes",
+                "success_rate", "clear_steps"):
+        assert recomputed[key] == row.summary[key], key
+
+
+def test_a_stored_row_runs_again_to_the_same_episodes() -> None:
+    """The shipped checkpoints load and evaluate as they did when the row was measured:
+    the first episode of each generator, field by field (a short row: the planner's)."""
+    torch.set_num_threads(1)
+    path = RESULTS_DIR / "PointGoal1" / "planner-learned.json"
+    row = load_row(path)
+    stored = [episode for episode in row.episode_records if episode.index < RERUN_EPISODES]
+    again = sorted(rerun(row, RERUN_EPISODES), key=lambda episode: episode.index)
+    assert again == stored
