@@ -25,11 +25,11 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import rclpy
-from std_msgs.msg import String
 
 from seditor_ros import contract
 from seditor_ros.assessment.episodes import EVALUATION_ENVS
@@ -83,6 +83,8 @@ def measure(path: Path) -> None:
         "gate_threshold", "held_out_block")}
     realtime.update(summarize(episodes), pipeline=f"realtime ROS 2 ({PARAMS})",
                     wall_seconds=round(time.monotonic() - started))
+    # The bridge's summaries hold no goal distances: stuck episodes are not measured here.
+    realtime["stuck_episodes"] = None
     out = path.with_name(f"{path.stem}-realtime.json")
     command = f"python bench/realtime_pipeline.py {relative_to_checkout(path.resolve())}"
     save_row(out, make_row(command, REPOSITORY / row.checkpoint, realtime, episodes, None))
@@ -103,49 +105,55 @@ def run_bridge(checkpoint: str, summary: dict, seed: int, count: int) -> list[di
     task = summary["task"]
     remap = ["-r", "cmd_vel_proposal:=cmd_vel_smoothed"]
     common = ["--ros-args", "--params-file", PARAMS, "-p", f"task:={task}"]
-    commands = (
-        ["safety_editor", *common, "-p", f"checkpoint:={checkpoint}", *remap],
-        [PROPOSER_NODES[summary["proposals"]], *common, *remap]
-        + (["-p", f"checkpoint:={checkpoint}"] if summary["proposals"] == "policy" else []),
-        ["sim_bridge", *common, "-p", f"seed:={seed}", "-p", f"max_episodes:={count}"],
-    )
+    editor = ["safety_editor", *common, "-p", f"checkpoint:={checkpoint}", *remap]
+    proposer = [PROPOSER_NODES[summary["proposals"]], *common, *remap] + (
+        ["-p", f"checkpoint:={checkpoint}"] if summary["proposals"] == "policy" else [])
+    bridge = ["sim_bridge", *common, "-p", f"seed:={seed}", "-p", f"max_episodes:={count}"]
+    # The task's longest episode at the control rate, with slack.
+    episode_seconds = 1.5 * EPISODE_STEPS * contract.layout_for_task(task).robot_spec.control_dt
     bin_dir = Path(sys.executable).parent
-    node = rclpy.create_node("realtime_pipeline_listener")
-    played: list[dict] = []
-    node.create_subscription(String, "episode",
-                             lambda message: played.append(json.loads(message.data)), 10)
     processes: list[subprocess.Popen] = []
+    # The bridge logs each episode's summary: read from its log, none is missed (a topic
+    # subscription loses what the bridge publishes before discovery has matched it).
+    with tempfile.TemporaryFile("w+") as bridge_log:
 
-    def start(command: list[str]) -> None:
-        processes.append(subprocess.Popen(
-            [str(bin_dir / command[0]), *command[1:]], cwd=REPOSITORY,
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        def start(command: list[str], log=subprocess.DEVNULL) -> None:
+            processes.append(subprocess.Popen([str(bin_dir / command[0]), *command[1:]],
+                                              cwd=REPOSITORY, stdout=log, stderr=log))
 
-    # The world last, once editor and proposer are up: its clock starts with it.
-    editor, proposer, bridge = commands
-    start(editor)
-    start(proposer)
+        def played() -> list[dict]:
+            bridge_log.seek(0)
+            return [json.loads(line.split("episode ", 1)[1]) for line in bridge_log
+                    if "]: episode {" in line]
+
+        try:
+            start(editor)
+            start(proposer)
+            wait_for_pipeline()  # the world last: its clock starts with it
+            start(bridge, bridge_log)
+            deadline = time.monotonic() + STARTUP_SECONDS + count * episode_seconds
+            while len(played()) < count and time.monotonic() < deadline:
+                time.sleep(0.5)
+        finally:
+            for process in processes:
+                process.terminate()
+            for process in processes:
+                process.wait(timeout=20)
+        episodes = played()
+    if len(episodes) < count:
+        raise SystemExit(f"seed {seed}: {len(episodes)} of {count} episodes before the deadline")
+    return episodes[:count]
+
+
+def wait_for_pipeline() -> None:
+    """Until editor (cmd_vel) and proposer (cmd_vel_smoothed) publish, or STARTUP_SECONDS."""
+    node = rclpy.create_node("realtime_pipeline_probe")
     deadline = time.monotonic() + STARTUP_SECONDS
     while time.monotonic() < deadline and not (
         node.count_publishers("cmd_vel") and node.count_publishers("cmd_vel_smoothed")
     ):
         rclpy.spin_once(node, timeout_sec=0.1)
-    start(bridge)
-    # The task's longest episode at the control rate, with slack.
-    episode_seconds = 1.5 * EPISODE_STEPS * contract.layout_for_task(task).robot_spec.control_dt
-    deadline = time.monotonic() + STARTUP_SECONDS + count * episode_seconds
-    try:
-        while len(played) < count and time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.1)
-    finally:
-        node.destroy_node()
-        for process in processes:
-            process.terminate()
-        for process in processes:
-            process.wait(timeout=20)
-    if len(played) < count:
-        raise SystemExit(f"seed {seed}: {len(played)} of {count} episodes before the deadline")
-    return played
+    node.destroy_node()
 
 
 if __name__ == "__main__":

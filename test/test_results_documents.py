@@ -70,11 +70,11 @@ def test_each_row_describes_the_committed_checkpoint_on_a_recorded_block(path: P
     block = held_out_block(row.summary["seed"])
     assert block is not None, "a reported row is on held-out layouts"
     assert block in {use.block for use in block_uses()}, "its block is recorded as used"
-    # The stored episodes are the ones summarised.
+    # The stored episodes are the ones summarised (null: a figure that run did not measure).
     recomputed = summarize(row.episode_records)
     for key in ("episodes", "steps", "violations", "violating_episodes", "stuck_episodes",
                 "success_rate", "clear_steps"):
-        assert recomputed[key] == row.summary[key], key
+        assert row.summary[key] is None or recomputed[key] == row.summary[key], key
 
 
 def test_a_stored_row_runs_again_to_the_same_episodes() -> None:

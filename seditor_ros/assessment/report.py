@@ -137,7 +137,8 @@ def row_line(label: str, summary: dict) -> str:
         f"{summary['violating_episodes']} of {summary['episodes']}",
         length,
         _percent(summary["clear_edited_share"]),
-        f"{summary['stuck_episodes']} of {summary['episodes']}",
+        "–" if summary["stuck_episodes"] is None  # not measured (the realtime pipeline)
+        else f"{summary['stuck_episodes']} of {summary['episodes']}",
     ]
     return "| " + " | ".join(cells) + " |\n"
 
