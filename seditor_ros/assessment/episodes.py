@@ -45,8 +45,8 @@ def run_episodes(
     observations = pool.reset(seed)
     count = pool.num_envs
     # Env i plays episodes i, i + count, ...; an env stops once its share is played.
-    remaining = np.array([len(range(i, episodes, count)) for i in range(count)])
-    played = np.zeros(count, dtype=int)
+    shares = np.array([len(range(i, episodes, count)) for i in range(count)])
+    remaining = shares.copy()
     totals = {name: np.zeros(count) for name in
               ("steps", "violations", "returns", "clear", "clear_edited", "edit", "clear_edit",
                "stuck", "violating_acted")}
@@ -79,9 +79,8 @@ def run_episodes(
                 float(totals["returns"][i]), int(totals["clear"][i]),
                 int(totals["clear_edited"][i]), float(totals["edit"][i]),
                 float(totals["clear_edit"][i]), bool(totals["stuck"][i]),
-                int(totals["violating_acted"][i]), int(played[i] * count + i),
+                int(totals["violating_acted"][i]), int((shares[i] - remaining[i]) * count + i),
             ))
-            played[i] += 1
             remaining[i] -= 1
             for values in totals.values():
                 values[i] = 0

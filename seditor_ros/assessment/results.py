@@ -14,15 +14,14 @@ import dataclasses
 import hashlib
 import json
 import math
-import os
 import re
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from seditor_ros.assessment.metrics import Episode
+from seditor_ros.policy.checkpoint import write_atomically
 from seditor_ros.seeds import REGISTRY
 
 _FLAT_LIST = re.compile(r"\[\s+([^\[\]{}]*?)\s+\]")
@@ -105,14 +104,10 @@ def make_row(
 
 
 def save_row(path: str | Path, row: ResultRow) -> None:
-    """Write a row atomically (a temp file beside it, then os.replace)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Write a row atomically (checkpoint.write_atomically)."""
     text = _FLAT_LIST.sub(lambda flat: "[" + " ".join(flat[1].split()) + "]",
                           json.dumps(_json_safe(row.to_dict()), indent=1)) + "\n"
-    with tempfile.NamedTemporaryFile("w", dir=path.parent, suffix=".tmp", delete=False) as file:
-        file.write(text)
-    os.replace(file.name, path)
+    write_atomically(Path(path), text.encode())
 
 
 def load_row(path: str | Path) -> ResultRow:

@@ -29,8 +29,9 @@ from seditor_ros import contract
 from seditor_ros.policy.networks import GATE_THRESHOLD, algorithm_spec, network_specs
 
 FORMAT_VERSION = 1
-_MACHINE_RUNS_PATH = re.compile(r"(?<!\S)/\S*?/(runs/\S*)")
 """Bumped whenever the meaning of the tensors or the metadata changes."""
+_MACHINE_RUNS_PATH = re.compile(r"(?<!\S)/\S*?/(runs/\S*)")
+"""An absolute path into a run directory tree, the part from runs/ on captured."""
 
 METADATA_KEY = "seditor_ros"
 """The safetensors header metadata entry that holds our JSON."""

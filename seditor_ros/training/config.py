@@ -103,7 +103,7 @@ class TrainConfig:
     # --- drop-in editor (this project's extension of the paper; SEditor only)
     proposal_mix: ProposalMix = field(default_factory=ProposalMix)
     """Who proposes in training (ProposalMix): the shares of training envs, and of SE's
-    training proposals, that foreign sources drive instead of UM. None is the paper.
+    training proposals, that foreign sources drive instead of UM. All zero is the paper.
     On the command line: --set proposal_mix.planner=0.25 (likewise .teleop, .arc)."""
     editor_inputs: str = "full"
     """What SE sees besides the proposal (contract.EDITOR_INPUTS): `full` is the paper,
