@@ -5,6 +5,8 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# pytest-xdist workers for `make test` (auto: one per CPU; 0 runs the suite in one process)
+TEST_WORKERS ?= auto
 
 # DDS stays on this machine, on a domain of our own (the nodes never force this).
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
@@ -25,7 +27,7 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_WORKERS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

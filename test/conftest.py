@@ -1,14 +1,18 @@
 """Test session set-up. DDS discovery is confined to this machine and to a domain of this
-run's own, before anything can import rclpy, so parallel runs never hear each other."""
+run's own, before anything can import rclpy, so parallel runs never hear each other. Under
+pytest-xdist every worker takes the next domain after the run's, so the workers' nodes (and
+the console scripts they start, which inherit the environment) never hear each other either."""
 
 import os
-
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 90 + 10))
-
 from pathlib import Path
 
 import pytest
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+_RUN_DOMAIN = int(os.environ.get("ROS_DOMAIN_ID", os.getpid() % 90 + 10))
+_WORKER = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw"))
+# Domains 10-99: clear of 0 (everyone's default) and within ROS 2's portable range.
+os.environ["ROS_DOMAIN_ID"] = str(10 + (_RUN_DOMAIN - 10 + _WORKER) % 90)
 
 
 @pytest.fixture
