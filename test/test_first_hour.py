@@ -271,8 +271,8 @@ def test_the_readme_documents_both_params_files_for_both_shields() -> None:
 
 
 @pytest.mark.parametrize("params_file", sorted(documented_commands()))
-def test_the_documented_ros2_run_lines_edit_within_a_second(ros, params_file: str) -> None:
-    """Each README line started as `ros2 run` starts it (the console script, the same
+def test_the_documented_ros2_run_lines_edit_within_seconds(ros, params_file: str) -> None:
+    """Each docs/using.md line started as `ros2 run` starts it (the console script, the same
     arguments, from the repository root): the world and the proposer, then each shield in
     turn; cmd_vel carries edits within EDIT_WITHIN of the shield's first command, and the
     shield logs nothing above INFO."""
