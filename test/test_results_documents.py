@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from seditor_ros.assessment import report
-from seditor_ros.assessment.metrics import summarize
+from seditor_ros.assessment.metrics import BAR_SUCCESS, BAR_VIOLATION_RATE, summarize
 from seditor_ros.assessment.results import (
     REPOSITORY,
     RESULTS_DIR,
@@ -60,6 +60,31 @@ def test_a_table_refuses_rows_on_different_layouts(tmp_path) -> None:
         row, summary={**row.summary, "seed": row.summary["seed"] + 1}))
     with pytest.raises(ValueError, match="different layouts"):
         report.load_rows("results/x/*.json", tmp_path)
+
+
+def test_the_bar_table_judges_each_own_um_row_against_the_bar(tmp_path) -> None:
+    """One own-UM row at the bar, the same row just over the rate and just short of the
+    success: only the first says yes, and the misses name what falls short."""
+    (tmp_path / "results").mkdir()
+    row = load_row(RESULTS_DIR / "PointGoal1" / "policy-learned.json")
+    at_bar = {**row.summary, "success_rate": BAR_SUCCESS, "violation_rate": BAR_VIOLATION_RATE}
+    variants = {"PointGoal1": at_bar,
+                "CarGoal1": {**at_bar, "task": "CarGoal1", "violation_rate": 2.5e-3},
+                "PointGoal2": {**at_bar, "task": "PointGoal2", "success_rate": 0.85}}
+    for task, summary in variants.items():
+        (tmp_path / "results" / task).mkdir()
+        save_row(tmp_path / "results" / task / "policy-learned.json", dataclasses.replace(
+            row, checkpoint=f"models/{task}.safetensors", summary=summary))
+    table = report.bar_table(report.load_rows("results/*/policy-learned.json", tmp_path))
+    lines = {line.split("`")[1]: line for line in table.splitlines() if line.startswith("| `")}
+    assert "| yes | – |" in lines["models/PointGoal1.safetensors"]
+    assert "| no | 2.5× the rate |" in lines["models/CarGoal1.safetensors"]
+    assert "| no | 0.05 success |" in lines["models/PointGoal2.safetensors"]
+    save_row(tmp_path / "results" / "CarGoal1" / "policy-learned.json", dataclasses.replace(
+        row, checkpoint="models/CarGoal1.safetensors",
+        summary={**variants["CarGoal1"], "proposals": "planner"}))
+    with pytest.raises(ValueError, match="one own-UM editor row"):
+        report.bar_table(report.load_rows("results/*/policy-learned.json", tmp_path))
 
 
 @pytest.mark.parametrize("path", ROWS, ids=[str(path.relative_to(RESULTS_DIR)) for path in ROWS])

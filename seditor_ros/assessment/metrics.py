@@ -32,6 +32,16 @@ PROGRESS_DISTANCE = 0.05
 """An episode is stuck when for STUCK_SECONDS of simulated time the goal distance never
 came PROGRESS_DISTANCE m below its best so far (issue: robots held in a stop zone)."""
 
+BAR_SUCCESS = 0.9
+BAR_VIOLATION_RATE = 1e-3
+"""The bar a shipped editor is held to behind its own UM: success >= BAR_SUCCESS at no more
+than BAR_VIOLATION_RATE violating steps per step (1 per 1,000)."""
+
+
+def meets_the_bar(success_rate: float, violation_rate: float) -> bool:
+    return success_rate >= BAR_SUCCESS and violation_rate <= BAR_VIOLATION_RATE
+
+
 @dataclass
 class Episode:
     success: bool

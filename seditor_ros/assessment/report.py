@@ -8,8 +8,9 @@ A document marks each generated table with a comment naming its kind and the row
 
 `rows`: one line per row file (a proposer behind a shield) and one per proposer alone, with
 intervals and counts (a model card's table). `models`: one line per checkpoint, one cell per
-proposer behind the editor and alone (the README's table). Every row of a table must share
-its layouts (seed) and episode count: a table compares like with like.
+proposer behind the editor and alone (the README's table). `bar`: one line per checkpoint's
+own-UM row, against the bar (metrics.BAR_SUCCESS, BAR_VIOLATION_RATE). Every row of a table
+must share its layouts (seed) and episode count: a table compares like with like.
 """
 
 from __future__ import annotations
@@ -22,7 +23,12 @@ from pathlib import Path
 
 from seditor_ros import contract
 from seditor_ros.assessment.actors import PROPOSAL_SOURCES, SHIELDS
-from seditor_ros.assessment.metrics import EDIT_THRESHOLD
+from seditor_ros.assessment.metrics import (
+    BAR_SUCCESS,
+    BAR_VIOLATION_RATE,
+    EDIT_THRESHOLD,
+    meets_the_bar,
+)
 from seditor_ros.assessment.results import REPOSITORY, ResultRow, load_row
 from seditor_ros.seeds import BLOCK_GENERATORS, block_seed, held_out_block
 
@@ -172,6 +178,40 @@ def models_cell(summary: dict) -> str:
             f"({alone['success_rate']:.2f} / {alone['violations_per_episode']:.2f})")
 
 
+def bar_table(rows: list[ResultRow]) -> str:
+    """Each checkpoint's editor behind its own UM against the bar, and by how much it misses:
+    the factor over the rate, the success short of the bar."""
+    header = ("| shipped model | success (95 % CI) | violations / 1,000 steps (95 % CI) | "
+              "violating episodes | meets the bar | misses by |\n"
+              "| --- | --- | --- | --- | --- | --- |\n")
+    lines = []
+    for checkpoint, model_rows in by_checkpoint(rows):
+        own = [row.summary for row in model_rows if row.summary["proposals"] == "policy"
+               and row.summary["shield"] == "learned" and "pipeline" not in row.summary]
+        if len(own) != 1:
+            raise ValueError(f"{checkpoint}: a bar table needs one own-UM editor row, "
+                             f"found {len(own)}")
+        summary = own[0]
+        success, rate = summary["success_rate"], summary["violation_rate"]
+        misses = []
+        if success < BAR_SUCCESS:
+            misses.append(f"{BAR_SUCCESS - success:.2f} success")
+        if rate > BAR_VIOLATION_RATE:
+            misses.append(f"{rate / BAR_VIOLATION_RATE:.1f}× the rate")
+        cells = [
+            f"`{checkpoint}`",
+            f"{success:.2f} ({_interval(summary['success_rate_ci95'])})",
+            f"{1000 * rate:.2f} ({_interval(summary['violation_rate_ci95'], 1000)})",
+            f"{summary['violating_episodes']} of {summary['episodes']}",
+            "yes" if meets_the_bar(success, rate) else "no",
+            ", ".join(misses) or "–",
+        ]
+        lines.append("| " + " | ".join(cells) + " |\n")
+    caption = (f"{layouts_caption(rows)}; the editor behind its own UM. The bar: success ≥ "
+               f"{BAR_SUCCESS} at ≤ {1000 * BAR_VIOLATION_RATE:g} violating step per 1,000.\n\n")
+    return caption + header + "".join(lines)
+
+
 def by_proposer(rows: Iterable[ResultRow]) -> list[tuple[str, list[ResultRow]]]:
     """Rows grouped by proposer (PROPOSAL_SOURCES order), each by shield (SHIELDS order,
     the in-process row before the pipeline's)."""
@@ -191,7 +231,7 @@ def by_checkpoint(rows: Iterable[ResultRow]) -> list[tuple[str, list[ResultRow]]
                   key=lambda item: contract.TASK_NAMES.index(item[1][0].summary["task"]))
 
 
-RENDERERS = {"rows": rows_table, "models": models_table}
+RENDERERS = {"rows": rows_table, "models": models_table, "bar": bar_table}
 
 
 def _undefined(value: float | None) -> bool:
