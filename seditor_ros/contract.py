@@ -290,6 +290,27 @@ def ranges_from_scan(
     return cleaned.astype(np.float32, copy=False), int(invalid.sum())
 
 
+SCAN_SECTORS = 36
+"""Sectors a robot profile's scan is reduced to for the editor (10° each for a 360° scan)."""
+
+
+def scan_sectors(ranges: np.ndarray, sectors: int = SCAN_SECTORS) -> np.ndarray:
+    """A scan read by ranges_from_scan (metres or +inf), min-pooled into `sectors` sectors.
+
+    Sector k holds rays floor(k·n/sectors) up to floor((k+1)·n/sectors) − 1, in ray order
+    (angle_min first), so every ray is in exactly one sector and sector sizes differ by at
+    most one ray. Each sector is its nearest return (+inf where none): one close obstacle
+    anywhere in a sector shows, whatever the scan's resolution. Env and node both call this.
+    """
+    ranges = np.asarray(ranges, dtype=np.float32)
+    if ranges.ndim != 1 or len(ranges) < sectors:
+        raise ValueError(f"a scan of {ranges.shape} ranges cannot fill {sectors} sectors")
+    if np.isnan(ranges).any() or (ranges < 0).any():
+        raise ValueError("scan_sectors takes ranges read by ranges_from_scan (no NaN, no −inf)")
+    starts = (np.arange(sectors) * len(ranges)) // sectors
+    return np.minimum.reduceat(ranges, starts)
+
+
 def distances_from_lidar(readings: np.ndarray) -> np.ndarray:
     """Metres from natural-lidar readings exp(-d) (the inverse of lidar_from_ranges): +inf
     where a ray sees nothing (reading 0)."""
