@@ -450,3 +450,80 @@ def velocity_to_action(robot: str, forward: float, turn: float) -> np.ndarray:
     # Clip in float64: a huge finite command is the limit, not a float32 overflow.
     action = np.clip([forward / spec.v_max, turn / spec.omega_max], -1.0, 1.0)
     return action.astype(np.float32)
+
+
+# ---------------------------------------------------------------------------------------
+# Robot-profile worlds (config/robots): one scan in metres, odometry, a goal
+
+
+CLUTTER_LEVELS = (1, 2)
+"""Clutter1 (sparse) and Clutter2 (dense): sim_bridge.world.clutter.LEVELS."""
+GOAL_RANGE_SCALE = 10.0
+"""m: a profile frame's goal distance is min(distance, this) / this."""
+
+
+@dataclass(frozen=True)
+class ClutterTaskId:
+    """A cluttered world driven by a robot profile: 'Clutter1-turtlebot3_burger'."""
+
+    level: int
+    profile: str
+
+    @property
+    def name(self) -> str:
+        return f"Clutter{self.level}-{self.profile}"
+
+    @property
+    def gym_id(self) -> str:
+        return f"seditor/{self.name}-v0"
+
+
+def parse_clutter_task(name: str) -> ClutterTaskId:
+    """'Clutter1-jackal' or 'seditor/Clutter1-jackal-v0' -> ClutterTaskId(1, 'jackal')."""
+    match = re.fullmatch(r"(?:seditor/)?Clutter([12])-([a-z][a-z0-9_]*?)(?:-v0)?", name)
+    if match is None:
+        raise ValueError(f"unknown profile task {name!r}; expected Clutter1-<profile> or "
+                         "Clutter2-<profile>")
+    return ClutterTaskId(int(match.group(1)), match.group(2))
+
+
+@dataclass(frozen=True)
+class ProfileFrameLayout:
+    """One frame of a profile world, in order: the scan's sectors (exp(-d), 0 where a sector
+    sees nothing), the odometry twist (forward / max_linear_speed, turn / max_angular_speed)
+    and, for the UM and critics only, the goal (min(distance, GOAL_RANGE_SCALE) /
+    GOAL_RANGE_SCALE, cos bearing, sin bearing). No IMU, no magnetometer: what every Nav2
+    robot publishes (`scan`, `odom`)."""
+
+    profile: str
+    goal: bool
+    sectors: int = SCAN_SECTORS
+    frame_stack: int = FRAME_STACK
+
+    @property
+    def frame_dim(self) -> int:
+        return self.sectors + 2 + (3 if self.goal else 0)
+
+    @property
+    def stacked_dim(self) -> int:
+        return self.frame_dim * self.frame_stack
+
+
+def profile_frame(layout: ProfileFrameLayout, sector_ranges: np.ndarray,
+                  twist: tuple[float, float], max_speeds: tuple[float, float],
+                  goal: tuple[float, float] | None = None) -> np.ndarray:
+    """A profile frame (ProfileFrameLayout) from scan_sectors' metres, the odometry twist
+    (m/s, rad/s), the profile's (max_linear_speed, max_angular_speed) and, when the layout
+    has it, the goal as (distance m, bearing rad counter-clockwise from the robot's +x)."""
+    sector_ranges = np.asarray(sector_ranges, dtype=np.float32)
+    if sector_ranges.shape != (layout.sectors,):
+        raise ValueError(f"expected {layout.sectors} sectors, got {sector_ranges.shape}")
+    if (goal is None) == layout.goal:
+        raise ValueError("a goal is given exactly when the layout has one")
+    parts = [np.exp(-sector_ranges),
+             np.array([twist[0] / max_speeds[0], twist[1] / max_speeds[1]], np.float32)]
+    if goal is not None:
+        distance, bearing = goal
+        parts.append(np.array([min(distance, GOAL_RANGE_SCALE) / GOAL_RANGE_SCALE,
+                               math.cos(bearing), math.sin(bearing)], np.float32))
+    return np.concatenate(parts).astype(np.float32)

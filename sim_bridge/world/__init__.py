@@ -1,12 +1,15 @@
-"""The MuJoCo Safety-Gym world: 12 gymnasium tasks, no ROS and no torch.
+"""The MuJoCo worlds, no ROS and no torch: the 12 Safety-Gym tasks and the cluttered worlds
+of the robot profiles (config/robots).
 
-Importing this package registers `seditor/PointGoal1-v0` ... `seditor/CarPush2-v0`. The env
-truncates at 1000 steps itself, so the ids carry no extra TimeLimit wrapper.
+Importing this package registers `seditor/PointGoal1-v0` ... `seditor/CarPush2-v0` and
+`seditor/Clutter1-<profile>-v0`, `seditor/Clutter2-<profile>-v0` for every shipped profile.
+The envs truncate episodes themselves, so the ids carry no extra TimeLimit wrapper.
 """
 
 import gymnasium as gym
 
 from seditor_ros import contract
+from seditor_ros.profiles import shipped_profiles
 from sim_bridge.world.env import COST_KEYS, SafetyGymEnv
 from sim_bridge.world.layout import Layout, LayoutError, sample_layout
 from sim_bridge.world.tasks import EPISODE_STEPS, WorldObject, task_spec
@@ -31,3 +34,10 @@ for _name in contract.TASK_NAMES:
             kwargs={"task": _name},
             max_episode_steps=None,
         )
+
+for _profile in shipped_profiles():
+    for _level in contract.CLUTTER_LEVELS:
+        _clutter = contract.ClutterTaskId(_level, _profile)
+        if _clutter.gym_id not in gym.registry:
+            gym.register(id=_clutter.gym_id, entry_point="sim_bridge.world.clutter_env:ClutterEnv",
+                         kwargs={"task": _clutter.name}, max_episode_steps=None)
