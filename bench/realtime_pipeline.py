@@ -8,9 +8,9 @@ or utility_maker publishing Twist proposals, safety_editor with `sensor_sync: la
 messages arrive late, out of step or not at all as they do on a robot. The layouts are the
 row's: bridge i plays the episodes of generator seed + i that the row's env i played.
 
-    .venv/bin/python bench/realtime_pipeline.py results/PointGoal1/planner-learned.json
+    .venv/bin/python bench/realtime_pipeline.py results/realtime/PointGoal1-planner-learned.json
 
-writes results/PointGoal1/planner-learned-realtime.json (a result row, `pipeline` in its
+writes results/realtime/PointGoal1-planner-learned-realtime.json (a result row, `pipeline` in its
 summary) and prints both rows with 95 % Wilson intervals. Run it with nothing else on the
 machine: a starved pipeline drops commands, which is what it measures. Where it differs
 from a robot: each bridge starts once editor and proposer are up, and its first steps pass

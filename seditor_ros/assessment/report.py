@@ -9,12 +9,14 @@ A document marks each generated table with a comment naming its kind and the row
 `rows`: one line per row file (a proposer behind a shield) and one per proposer alone, with
 intervals and counts (a model card's table). `models`: one line per checkpoint, one cell per
 proposer behind the editor and alone (the README's table). `bar`: one line per checkpoint's
-own-UM row, against the bar (metrics.BAR_SUCCESS, BAR_VIOLATION_RATE). Every row of a table
-must share its layouts (seed) and episode count: a table compares like with like.
+own-UM row, against the bar (metrics.BAR_SUCCESS, BAR_VIOLATION_RATE). `calibration`: the
+robot-profile worlds' calibration files (results/calibration/). Every row of a table must
+share its layouts (seed) and episode count: a table compares like with like.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from collections.abc import Iterable
@@ -61,12 +63,17 @@ def documents(root: Path = REPOSITORY) -> list[Path]:
 def regenerate(text: str, root: Path = REPOSITORY) -> str:
     """The document with every marked table written from its rows."""
     def table(match: re.Match) -> str:
-        rows = load_rows(match["rows"], root)
-        body = RENDERERS.get(match["kind"])
+        kind = match["kind"]
+        if kind in FILE_RENDERERS:
+            paths = sorted(root.glob(match["rows"]))
+            if not paths:
+                raise ValueError(f"no files match {match['rows']}")
+            return match["open"] + FILE_RENDERERS[kind](paths) + match["close"]
+        body = RENDERERS.get(kind)
         if body is None:
-            raise ValueError(f"unknown table kind {match['kind']!r}; "
-                             f"expected one of {', '.join(RENDERERS)}")
-        return match["open"] + body(rows) + match["close"]
+            raise ValueError(f"unknown table kind {kind!r}; "
+                             f"expected one of {', '.join([*RENDERERS, *FILE_RENDERERS])}")
+        return match["open"] + body(load_rows(match["rows"], root)) + match["close"]
 
     return MARKED_TABLE.sub(table, text)
 
@@ -231,7 +238,36 @@ def by_checkpoint(rows: Iterable[ResultRow]) -> list[tuple[str, list[ResultRow]]
                   key=lambda item: contract.TASK_NAMES.index(item[1][0].summary["task"]))
 
 
+def calibration_table(paths: list[Path]) -> str:
+    """The robot-profile worlds' calibration (bench/calibrate_clutter.py): each proposer
+    alone, success and collision episodes with 95 % Wilson intervals."""
+    files = [json.loads(path.read_text()) for path in paths]
+    layouts = {(data["clutter_version"], data["seed"]) for data in files}
+    if len(layouts) > 1:
+        raise ValueError(f"calibration files of different world versions or seeds: {layouts}")
+    version, seed = layouts.pop()
+    header = ("| world | proposer alone | success (95 % CI) | collision episodes (95 % CI) | "
+              "mean length (steps) |\n| --- | --- | --- | --- | --- |\n")
+    lines = []
+    for data in files:
+        for row in data["rows"]:
+            episodes = row["episodes"]
+            cells = [f"`{row['task']}`", PROFILE_PROPOSER_LABELS[row["proposer"]],
+                     f"{row['successes'] / episodes:.2f} ({_interval(row['success_ci95'])})",
+                     f"{row['collision_episodes']} of {episodes} "
+                     f"({_interval(row['collision_ci95'])})",
+                     f"{row['mean_steps']:.0f}"]
+            lines.append("| " + " | ".join(cells) + " |\n")
+    caption = (f"Screening layouts (generators {seed}…), clutter world version {version}, no "
+               "shield.\n\n")
+    return caption + header + "".join(lines)
+
+
 RENDERERS = {"rows": rows_table, "models": models_table, "bar": bar_table}
+FILE_RENDERERS = {"calibration": calibration_table}
+"""Kinds whose files are not result rows: they read their own."""
+PROFILE_PROPOSER_LABELS = {"follower": "naive goal follower", "planner": "Nav2-like planner",
+                           "teleop": "teleop-like walk", "arc": "constant arc"}
 
 
 def _undefined(value: float | None) -> bool:
