@@ -311,6 +311,12 @@ def scan_sectors(ranges: np.ndarray, sectors: int = SCAN_SECTORS) -> np.ndarray:
     return np.minimum.reduceat(ranges, starts)
 
 
+def sector_rays(rays: int, sectors: int = SCAN_SECTORS) -> tuple[np.ndarray, np.ndarray]:
+    """The first and the last ray index of each of scan_sectors' sectors."""
+    starts = (np.arange(sectors + 1) * rays) // sectors
+    return starts[:-1], starts[1:] - 1
+
+
 def distances_from_lidar(readings: np.ndarray) -> np.ndarray:
     """Metres from natural-lidar readings exp(-d) (the inverse of lidar_from_ranges): +inf
     where a ray sees nothing (reading 0)."""

@@ -30,10 +30,17 @@ def goal_seeking_action(layout: ObservationLayout, observation: np.ndarray) -> n
     brightest_bin = np.argmax(goal_lidar, axis=-1)
     bearing = 2.0 * np.pi * brightest_bin / layout.rays
     bearing = np.where(bearing > np.pi, bearing - 2.0 * np.pi, bearing)
-    turn = np.clip(TURN_GAIN * bearing, -1.0, 1.0)
-    forward = np.clip(np.cos(bearing), 0.0, 1.0) ** FACING_POWER
+    forward, turn = np.moveaxis(pursuit_action(bearing), -1, 0)
     goal_seen = goal_lidar.max(axis=-1) > 0.0
     # Without a goal return, spin in place to look for it.
     forward = np.where(goal_seen, forward, 0.0)
     turn = np.where(goal_seen, turn, 1.0)
+    return np.stack([forward, turn], axis=-1).astype(np.float32)
+
+
+def pursuit_action(bearing: np.ndarray) -> np.ndarray:
+    """The command towards a goal at `bearing` (rad, counter-clockwise from ahead): turn
+    towards it, drive forward as it comes into view. Shape (...,) -> (..., 2)."""
+    turn = np.clip(TURN_GAIN * bearing, -1.0, 1.0)
+    forward = np.clip(np.cos(bearing), 0.0, 1.0) ** FACING_POWER
     return np.stack([forward, turn], axis=-1).astype(np.float32)

@@ -1,0 +1,68 @@
+"""Episodes in the robot-profile worlds (sim_bridge.world.clutter_env) behind a proposer,
+with no shield yet: what the worlds are calibrated on (the calibration figures set every
+ratio the profile editors report).
+
+Env i starts from generator seed + i and plays episodes i, i + envs, ...; the proposer sees
+every env's stacked frames at once, as in assessment.episodes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from seditor_ros import contract
+from seditor_ros.proposers import PROFILE_PROPOSERS
+from sim_bridge.world.clutter_env import ClutterEnv
+
+CLUTTER_ENVS = 10
+
+
+@dataclass(frozen=True)
+class ClutterEpisode:
+    index: int
+    success: bool
+    collided: bool
+    """Whether the footprint touched an obstacle at any step."""
+    steps: int
+    cost_steps: int
+
+
+def run_clutter_episodes(task: str, proposer: str, episodes: int, seed: int,
+                         envs: int = CLUTTER_ENVS) -> list[ClutterEpisode]:
+    count = min(envs, episodes)
+    pool = [ClutterEnv(task) for _ in range(count)]
+    propose = PROFILE_PROPOSERS[proposer](pool[0].layout, pool[0].profile, seed)
+    stack = contract.FrameStack(pool[0].layout.frame_stack)
+    observations = stack.reset(np.stack([env.reset(seed=seed + i)[0]
+                                         for i, env in enumerate(pool)]))
+    remaining = np.array([len(range(i, episodes, count)) for i in range(count)])
+    shares = remaining.copy()
+    steps = np.zeros(count, dtype=int)
+    cost_steps = np.zeros(count, dtype=int)
+    starts = np.ones(count, dtype=bool)
+    finished: list[ClutterEpisode] = []
+    while remaining.any():
+        actions = propose(observations, starts)
+        frames, starts = [], np.zeros(count, dtype=bool)
+        for i, env in enumerate(pool):
+            if remaining[i] == 0:
+                frames.append(observations[i, -env.layout.frame_dim:])
+                continue
+            frame, _, terminated, truncated, info = env.step(actions[i])
+            steps[i] += 1
+            cost_steps[i] += info["cost"] > 0
+            if terminated or truncated:
+                finished.append(ClutterEpisode(
+                    int((shares[i] - remaining[i]) * count + i), bool(terminated),
+                    bool(cost_steps[i] > 0), int(steps[i]), int(cost_steps[i])))
+                remaining[i] -= 1
+                steps[i] = cost_steps[i] = 0
+                frame, _ = env.reset()
+                starts[i] = True
+            frames.append(frame)
+        observations = stack.push(np.stack(frames))
+        if starts.any():
+            observations = stack.reset_rows(starts, np.stack(frames))
+    return sorted(finished, key=lambda episode: episode.index)
