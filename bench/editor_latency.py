@@ -43,6 +43,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from seditor_ros import contract
+from seditor_ros.assessment.results import save_bench_table
 from seditor_ros.nodes.command_shield import COMMAND_QOS, PROPOSAL_QUEUE_DEPTH
 from seditor_ros.nodes.common import checkpoint_path, run_node
 from seditor_ros.nodes.conversions import (
@@ -301,6 +302,8 @@ def main() -> None:
         "--no-baseline", action="store_true", help="skip the host floor and the bare relay"
     )
     parser.add_argument("--json", action="store_true", help="print every figure as JSON last")
+    parser.add_argument("--record", type=Path, metavar="TABLE.json",
+                        help="also write the relay and editor rows as a table for seditor-report")
     parser.add_argument(
         "--profile", metavar="PATH",
         help="run the editor's process under cProfile, save the stats to PATH and print where "
@@ -308,6 +311,8 @@ def main() -> None:
     )
     parser.add_argument("--serve-relay", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.record and args.no_baseline:
+        parser.error("--record compares the editor with the relay: drop --no-baseline")
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 90 + 10))
     if args.serve_relay:  # the baseline's own process (started by this script)
@@ -342,6 +347,43 @@ def main() -> None:
         results["profile"] = where_the_time_goes(args.profile)
     if args.json:
         print(json.dumps(results, indent=2))
+    if args.record:
+        record_table(args, results)
+
+
+def record_table(args: argparse.Namespace, results: dict) -> None:
+    """The relay and the editor per proposal rate, and SE inference, for seditor-report."""
+    def cell(row: dict | None) -> str:
+        if not row or "p50_ms" not in row:
+            return "no commands"
+        return (f"p50 {row['p50_ms']:.2f} ms, p99 {row['p99_ms']:.2f} ms, "
+                f"{row['dropped']:,} of {row['sent']:,} dropped")
+
+    rows = []
+    for rate in args.rates:
+        key = str(int(rate))
+        relay = results.get("relay", {}).get("rates", {}).get(key)
+        rows.append([f"{rate:g} Hz", cell(relay), cell(results["editor"]["rates"].get(key))])
+    inference = results["inference"]
+    verdicts = results["targets"]
+    wanted = [f"{int(rate)}_hz" for rate in TARGET_RATES]
+    wanted.append(f"{int(TARGET_SUSTAINED_RATE)}_hz_none_dropped")
+    if any(key not in verdicts for key in wanted):
+        met = "not measured (run every target rate)"
+    else:
+        # A rate's verdict is {"met": bool, ...}; the sustained rate's is a bool.
+        met = "met" if all(verdicts[key] if isinstance(verdicts[key], bool)
+                           else verdicts[key]["met"] for key in wanted) else "not met"
+    save_bench_table(
+        args.record, __file__, sys.argv[1:],
+        f"Proposal → cmd_vel over DDS on localhost, {args.task}'s shipped editor in its own "
+        f"process (`sensor_sync: {args.sensor_sync}`, sensors at {SENSOR_RATE:g} Hz) against a "
+        f"bare rclpy relay with the same QoS, {args.seconds:g} s per rate; SE inference alone "
+        f"p50 {inference['p50_ms']:.2f} ms, p99 {inference['p99_ms']:.2f} ms. The targets "
+        f"(p50 at most {TARGET_P50_OVER_RELAY_MS:g} ms and p99 at most "
+        f"{TARGET_P99_OVER_RELAY_MS:g} ms above the relay's at 50 and 500 Hz, "
+        f"{TARGET_SUSTAINED_RATE:g} Hz with none dropped): {met}.",
+        ["proposal rate", "bare relay", "safety_editor"], rows)
 
 
 if __name__ == "__main__":

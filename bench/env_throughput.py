@@ -14,14 +14,17 @@ own CPU time instead, which is what one free core would give.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
 import sim_bridge.world as world
 from seditor_ros import contract
+from seditor_ros.assessment.results import save_bench_table
 
 
 @dataclass
@@ -78,7 +81,10 @@ def main() -> None:
     parser.add_argument("--async-tasks", nargs="*", default=[],
                         help="tasks to also time in an AsyncVectorEnv (one process per env)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--record", type=Path, metavar="TABLE.json",
+                        help="also write the figures as a table for seditor-report")
     args = parser.parse_args()
+    rows = []
 
     print(f"{'task':<14}{'single steps/s':>16}{'per CPU s':>11}{'sync x' + str(args.num_envs):>11}"
           f"{'cost rate':>11}{'episodes':>10}{'success':>9}")
@@ -91,9 +97,19 @@ def main() -> None:
         success = f"{single.successes / single.episodes:.2f}" if single.episodes else "-"
         print(f"{task:<14}{single.steps_per_second:>16,.0f}{single.steps_per_cpu_second:>11,.0f}"
               f"{vector}{single.cost_rate:>11.3f}{single.episodes:>10}{success:>9}", flush=True)
+        rows.append([task, f"{single.steps_per_second:,.0f}",
+                     f"{single.steps_per_cpu_second:,.0f}", vector.strip()])
     for task in args.async_tasks:
         rate = run_vector(task, args.vector_steps or 6400, args.num_envs, args.seed, True)
         print(f"{task:<14} async x{args.num_envs}: {rate:,.0f} env-steps/s", flush=True)
+    if args.record:
+        save_bench_table(
+            args.record, __file__, sys.argv[1:],
+            f"The world with random actions, resets included: {args.steps:,} steps per task "
+            f"in one process, and {args.vector_steps:,} env-steps in a gymnasium SyncVectorEnv "
+            f"of {args.num_envs} envs.",
+            ["task", "steps/s, one env", "per CPU second", f"env-steps/s, {args.num_envs} envs"],
+            rows)
 
 
 if __name__ == "__main__":

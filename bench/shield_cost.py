@@ -7,17 +7,21 @@ shield (`rule_shield.shield_actions` on a batch of one). Nav2's collision_monito
 quotes about 4.5 ms per 360-point scan on its hardware, for scale.
 
     .venv/bin/python bench/shield_cost.py --task PointGoal1 --iterations 5000
+    .venv/bin/python bench/shield_cost.py --record results/bench/shield_cost-PointGoal1.json
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
 
 from seditor_ros import contract
+from seditor_ros.assessment.results import save_bench_table
 from seditor_ros.nodes.common import checkpoint_path
 from seditor_ros.planner import goal_seeking_action
 from seditor_ros.policy.inference import ShieldPolicy
@@ -52,6 +56,8 @@ def main() -> None:
     parser.add_argument("--task", default="PointGoal1")
     parser.add_argument("--checkpoint", default="", help="default: models/<task>.safetensors")
     parser.add_argument("--iterations", type=int, default=5000)
+    parser.add_argument("--record", type=Path, metavar="TABLE.json",
+                        help="also write the figures as a table for seditor-report")
     args = parser.parse_args()
     torch.set_num_threads(1)
     policy = ShieldPolicy.load(checkpoint_path(args.checkpoint, args.task))
@@ -68,6 +74,7 @@ def main() -> None:
     }
     print(f"{args.task}, {args.iterations} edits each, the same {len(proposals)} planner "
           f"inputs in turn, one thread:")
+    rows = []
     for name, edit in shields.items():
         for index in range(200):  # warm-up
             edit(index % len(proposals))
@@ -77,6 +84,14 @@ def main() -> None:
             edit(index % len(proposals))
             durations.append(time.perf_counter() - start)
         print(f"  {name:42s} {percentiles_ms(durations)}")
+        rows.append([name, *(f"{value:.3f} ms" for value in np.percentile(
+            np.asarray(durations) * 1e3, [50, 99, 100]))])
+    if args.record:
+        save_bench_table(
+            args.record, __file__, sys.argv[1:],
+            f"{args.task}: each shield's cost per edit on the same {len(proposals)} planner "
+            f"inputs in turn, {args.iterations} edits, one thread.",
+            ["shield", "p50", "p99", "max"], rows)
 
 
 if __name__ == "__main__":

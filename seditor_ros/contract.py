@@ -300,7 +300,8 @@ def scan_sectors(ranges: np.ndarray, sectors: int = SCAN_SECTORS) -> np.ndarray:
     Sector k holds rays floor(k·n/sectors) up to floor((k+1)·n/sectors) − 1, in ray order
     (angle_min first), so every ray is in exactly one sector and sector sizes differ by at
     most one ray. Each sector is its nearest return (+inf where none): one close obstacle
-    anywhere in a sector shows, whatever the scan's resolution. Env and node both call this.
+    anywhere in a sector shows, whatever the scan's resolution. The profile worlds call this,
+    and the nodes are to call the same function on their LaserScan.
     """
     ranges = np.asarray(ranges, dtype=np.float32)
     if ranges.ndim != 1 or len(ranges) < sectors:
@@ -486,10 +487,11 @@ class ClutterTaskId:
 
 def parse_clutter_task(name: str) -> ClutterTaskId:
     """'Clutter1-jackal' or 'seditor/Clutter1-jackal-v0' -> ClutterTaskId(1, 'jackal')."""
-    match = re.fullmatch(r"(?:seditor/)?Clutter([12])-([a-z][a-z0-9_]*?)(?:-v0)?", name)
+    levels = "".join(str(level) for level in CLUTTER_LEVELS)
+    match = re.fullmatch(rf"(?:seditor/)?Clutter([{levels}])-([a-z][a-z0-9_]*?)(?:-v0)?", name)
     if match is None:
-        raise ValueError(f"unknown profile task {name!r}; expected Clutter1-<profile> or "
-                         "Clutter2-<profile>")
+        raise ValueError(f"unknown profile task {name!r}; expected Clutter<level>-<profile> "
+                         f"with a level in {CLUTTER_LEVELS}")
     return ClutterTaskId(int(match.group(1)), match.group(2))
 
 

@@ -10,7 +10,8 @@ Lidar noise: a return at true range r is read as r + N(0, σ(r)²) with
 σ(r) = max(noise_sigma, noise_proportional · r); a maker's "±x" accuracy is taken as 2σ.
 Dropout: each ray independently returns nothing (+inf) with probability `dropout`.
 
-Imported by the world, the contract and the nodes; it imports neither torch nor rclpy.
+Imported by the world and the proposers (the contract and the nodes are to follow); it
+imports neither torch nor rclpy.
 """
 
 from __future__ import annotations
@@ -156,24 +157,27 @@ class ProfileError(ValueError):
     the file and every wrong field."""
 
 
-def profile_path(name: str) -> Path:
-    """The file of a shipped profile by name (installed share, else the source tree)."""
-    file = f"{name}.yaml"
+def profiles_folder() -> Path:
+    """Where the shipped profiles are: the installed share (colcon), else the source tree."""
     try:
         from ament_index_python.packages import get_package_share_directory
 
-        installed = Path(get_package_share_directory(PACKAGE)) / PROFILES_FOLDER / file
-        if installed.is_file():
+        installed = Path(get_package_share_directory(PACKAGE)) / PROFILES_FOLDER
+        if installed.is_dir():
             return installed
     except (ImportError, LookupError, OSError):  # not installed by colcon
         pass
-    return Path(__file__).resolve().parents[1] / PROFILES_FOLDER / file
+    return Path(__file__).resolve().parents[1] / PROFILES_FOLDER
+
+
+def profile_path(name: str) -> Path:
+    """The file of a shipped profile by name."""
+    return profiles_folder() / f"{name}.yaml"
 
 
 def shipped_profiles() -> list[str]:
-    """Names of the profiles in the source tree's config/robots/."""
-    folder = Path(__file__).resolve().parents[1] / PROFILES_FOLDER
-    return sorted(path.stem for path in folder.glob("*.yaml"))
+    """Names of the shipped profiles."""
+    return sorted(path.stem for path in profiles_folder().glob("*.yaml"))
 
 
 def load_profile(name_or_path: str | Path) -> RobotProfile:

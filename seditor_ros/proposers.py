@@ -118,7 +118,7 @@ FOREIGN_PROPOSERS: dict[str, Callable[[ObservationLayout, int], Proposer]] = {
 # ---------------------------------------------------------------------------------------
 # Proposers for the robot-profile worlds (contract.ProfileFrameLayout with the goal)
 
-DWA_FOOTPRINT_SHARE = 0.6
+DWA_FOOTPRINT_SHARE = 0.8
 """The planner's footprint radius as a share of the robot's circumscribed radius: a bit too
 small, as in a mistuned stack, so it cuts corners."""
 DWA_HORIZON_S = 1.2
@@ -146,12 +146,18 @@ def profile_goal(layout: contract.ProfileFrameLayout,
     return distance, np.arctan2(goal[:, 2], goal[:, 1])
 
 
+def _needs_goal(layout: contract.ProfileFrameLayout) -> contract.ProfileFrameLayout:
+    if not layout.goal:
+        raise ValueError("a profile proposer steers for the goal: it needs the layout with it")
+    return layout
+
+
 class FollowerProposer(Proposer):
     """The naive goal follower: pure pursuit of the goal, blind to obstacles."""
 
     def __init__(self, layout: contract.ProfileFrameLayout) -> None:
         super().__init__()
-        self.layout = layout
+        self.layout = _needs_goal(layout)
 
     def __call__(self, observations: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
         frames = observations.reshape(len(observations), -1, self.layout.frame_dim)
@@ -171,7 +177,7 @@ class DwaPlannerProposer(Proposer):
 
     def __init__(self, layout: contract.ProfileFrameLayout, profile: RobotProfile) -> None:
         super().__init__()
-        self.layout, self.profile = layout, profile
+        self.layout, self.profile = _needs_goal(layout), profile
         lidar = profile.lidar
         first, last = contract.sector_rays(lidar.rays, layout.sectors)
         rays = np.stack([first, (first + last) / 2.0, last], axis=1)  # (sectors, 3)

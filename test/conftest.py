@@ -1,7 +1,8 @@
 """Test session set-up. DDS discovery is confined to this machine and to a domain of this
 run's own, before anything can import rclpy, so parallel runs never hear each other. Under
-pytest-xdist every worker takes the next domain after the run's, so the workers' nodes (and
-the console scripts they start, which inherit the environment) never hear each other either."""
+pytest-xdist every worker takes a domain of its own, spread from the run's, so the workers'
+nodes (and the console scripts they start, which inherit the environment) never hear each
+other."""
 
 import os
 from pathlib import Path
@@ -11,8 +12,11 @@ import pytest
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 _RUN_DOMAIN = int(os.environ.get("ROS_DOMAIN_ID", os.getpid() % 90 + 10))
 _WORKER = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw"))
-# Domains 10-99: clear of 0 (everyone's default) and within ROS 2's portable range.
-os.environ["ROS_DOMAIN_ID"] = str(10 + (_RUN_DOMAIN - 10 + _WORKER) % 90)
+_WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+# Domains 10-99 (clear of 0, everyone's default, within ROS 2's portable range), the workers
+# spread evenly over them: two runs share a domain only if theirs differ by a multiple of
+# the spacing.
+os.environ["ROS_DOMAIN_ID"] = str(10 + (_RUN_DOMAIN - 10 + _WORKER * (90 // _WORKERS)) % 90)
 
 
 @pytest.fixture

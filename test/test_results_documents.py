@@ -18,11 +18,14 @@ from seditor_ros.assessment.results import (
     file_sha256,
     load_row,
     rerun,
+    save_bench_table,
     save_row,
 )
 from seditor_ros.seeds import block_uses, held_out_block
 
-ROWS = sorted(path for path in RESULTS_DIR.glob("*/*.json"))
+ROWS = sorted([*RESULTS_DIR.glob("[A-Z]*/*.json"), *RESULTS_DIR.glob("realtime/*.json")])
+"""The result rows: each task's folder and the realtime study (calibration/ and bench/ hold
+other records)."""
 RERUN_EPISODES = 10
 """One episode per evaluation env: the first episode of each of the row's ten generators."""
 
@@ -85,6 +88,20 @@ def test_the_bar_table_judges_each_own_um_row_against_the_bar(tmp_path) -> None:
         summary={**variants["CarGoal1"], "proposals": "planner"}))
     with pytest.raises(ValueError, match="one own-UM editor row"):
         report.bar_table(report.load_rows("results/*/policy-learned.json", tmp_path))
+
+
+def test_a_bench_table_is_written_with_its_command_and_rendered_as_recorded(tmp_path) -> None:
+    (tmp_path / "results" / "bench").mkdir(parents=True)
+    path = tmp_path / "results" / "bench" / "x.json"
+    save_bench_table(path, str(REPOSITORY / "bench" / "x.py"), ["--seconds", "2"],
+                     "Caption.", ["rate", "p50"], [["50 Hz", "1.25 ms"], ["500 Hz", "0.75 ms"]])
+    document = "<!-- seditor-report bench results/bench/*.json -->\n<!-- /seditor-report -->\n"
+    written = report.regenerate(document, tmp_path)
+    assert "Caption. Measured " in written
+    assert "`.venv/bin/python bench/x.py --seconds 2`" in written  # no machine path
+    assert "| rate | p50 |\n| --- | --- |\n| 50 Hz | 1.25 ms |\n| 500 Hz | 0.75 ms |\n" in written
+    with pytest.raises(ValueError, match="one cell per column"):
+        save_bench_table(path, "bench/x.py", [], "Caption.", ["rate", "p50"], [["50 Hz"]])
 
 
 @pytest.mark.parametrize("path", ROWS, ids=[str(path.relative_to(RESULTS_DIR)) for path in ROWS])

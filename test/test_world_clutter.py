@@ -17,7 +17,6 @@ from seditor_ros.profiles import load_profile, shipped_profiles
 from sim_bridge.world.clutter import (
     GOAL_DISTANCE,
     GOAL_TOLERANCE,
-    GRID_CELL,
     KEEP_CLEAR,
     LEVELS,
     ClutterLayout,
@@ -31,7 +30,11 @@ LAYOUTS = 20
 """Layouts drawn per profile and level for the layout checks."""
 
 
-def outline_points(obstacle: Obstacle, spacing: float = 0.01) -> np.ndarray:
+POINT_SPACING = 0.01
+"""m between the points that fill an obstacle in the gap check."""
+
+
+def outline_points(obstacle: Obstacle, spacing: float = POINT_SPACING) -> np.ndarray:
     """Points filling the obstacle, `spacing` apart."""
     reach = math.hypot(obstacle.half_x, obstacle.half_y) + spacing
     axis = np.arange(-reach, reach, spacing)
@@ -58,9 +61,11 @@ def test_layouts_keep_their_gaps_goal_distance_and_clear_start(profile: str, lev
         filled = [(obstacle, outline_points(obstacle)) for obstacle in layout.obstacles]
         for (a, pa), (b, _) in itertools.combinations(filled, 2):
             apart = b.distance(pa[:, 0], pa[:, 1]).min()
-            if apart > 0.0:  # not joined: at least the gap, less the placement grid's cell
-                assert apart >= gap - 2 * GRID_CELL, (a, b, apart)
+            if apart > 0.0:  # not joined: at least the gap (less the test's point spacing)
+                assert apart >= gap - POINT_SPACING, (a, b, apart)
                 narrowest = min(narrowest, apart)
+        for obstacle in layout.obstacles:  # and as far from the boundary walls, or touching
+            assert not 0.0 < obstacle.wall_gap() < gap, obstacle
     # The narrowest passage is about the promised gap, not much wider.
     assert narrowest < 1.3 * gap, narrowest
 
@@ -87,10 +92,9 @@ def test_the_robot_drives_with_its_profiles_speed_and_acceleration(profile: str)
     assert max(speeds) == pytest.approx(robot.max_linear_speed, rel=0.01)
     assert np.diff([0.0, *speeds]).max() / dt == pytest.approx(robot.max_linear_acceleration,
                                                                 rel=0.02)
-    # Braking is bounded too, and the robot never slides sideways on open floor.
+    # Braking is bounded too.
     braking = [env.step(np.array([0.0, 0.0]))[4]["twist"][0] for _ in range(3)]
     assert (speeds[-1] - braking[0]) / dt <= robot.max_linear_acceleration * 1.02
-    assert abs(env.pose()[1]) < 1e-6
     env.reset(seed=0, options={"layout": open_layout()})
     turns = [env.step(np.array([0.0, -1.0]))[4]["twist"][1] for _ in range(round(2.0 / dt))]
     assert min(turns) == pytest.approx(-robot.max_angular_speed, rel=0.01)

@@ -58,22 +58,26 @@ def test_rays_start_at_the_mount_and_cover_the_profiles_field_of_view() -> None:
 
 @pytest.mark.parametrize(("profile", "distance"), [(BURGER, 0.3), (BURGER, 2.0), (JACKAL, 5.0)])
 def test_noise_and_dropout_have_the_profiles_statistics(profile, distance: float) -> None:
+    """Every ray that hits the wall within range, over 2,000 scans: the readings' errors in
+    units of σ(true range) are standard normal, and the share of empty rays is the dropout."""
     lidar = profile.lidar
     model, data = scene(wall_ahead(distance + lidar.mount.x))
     true = ProfileLidar(lidar, OBSTACLES).cast(model, data, 0.0, 0.0, 0.0).copy()
-    ahead = np.isfinite(true) & (np.abs(true - distance) < 1e-6)  # rays square to the wall
+    # Rays whose true range lies where noise cannot push a reading past the range limits.
+    sigma = lidar.noise_sigma_at(np.where(np.isfinite(true), true, 0.0))
+    hits = (np.isfinite(true) & (true - 5 * sigma > lidar.range_min)
+            & (true + 5 * sigma < lidar.range_max))
+    assert hits.sum() >= 20
     rng = np.random.default_rng(0)
-    scans = np.stack([driver_ranges(true, lidar, rng) for _ in range(2000)])
-    readings = scans[:, ahead]
-    returned = np.isfinite(readings)
-    # Dropout: the share of rays that came back empty, within 4 binomial standard errors.
+    scans = np.stack([driver_ranges(true, lidar, rng) for _ in range(2000)])[:, hits]
+    returned = np.isfinite(scans)
     dropped = 1.0 - returned.mean()
-    tolerance = 4 * np.sqrt(lidar.dropout * (1 - lidar.dropout) / readings.size)
+    tolerance = 4 * np.sqrt(lidar.dropout * (1 - lidar.dropout) / scans.size)
     assert abs(dropped - lidar.dropout) < tolerance, dropped
-    values = readings[returned]
-    expected_sigma = max(lidar.noise_sigma, lidar.noise_proportional * distance)
-    assert values.mean() == pytest.approx(distance, abs=4 * expected_sigma / np.sqrt(values.size))
-    assert values.std() == pytest.approx(expected_sigma, rel=0.05)
+    assert tolerance < lidar.dropout / 2  # enough rays to tell dropout from none
+    errors = ((scans - true[hits]) / sigma[hits])[returned]
+    assert abs(errors.mean()) < 4 / np.sqrt(errors.size)
+    assert errors.std() == pytest.approx(1.0, rel=0.02)
 
 
 def test_range_limits_read_as_the_driver_publishes_them() -> None:
@@ -83,13 +87,13 @@ def test_range_limits_read_as_the_driver_publishes_them() -> None:
                         BURGER.lidar, rng)
     assert np.isposinf(far).all()  # nothing within range_max: no return (REP 117)
     for profile, published in ((BURGER, 0.0), (JACKAL, -np.inf)):
-        lidar = profile.lidar
+        lidar = profile.lidar.model_copy(update={"dropout": 0.0})
         model, data = scene(wall_ahead(lidar.mount.x + 0.5 * lidar.range_min))
         near = driver_ranges(ProfileLidar(lidar, OBSTACLES).cast(model, data, 0, 0, 0), lidar,
                              rng)
         ahead = near[np.argmin(np.abs(lidar.angle_min + lidar.angle_increment
                                       * np.arange(lidar.rays)))]
-        assert ahead == published or np.isposinf(ahead)  # or a dropout
+        assert ahead == published
         # How the nodes read it (REP 117, as collision_monitor): the burger's 0.0 is no
         # return, the Jackal's -inf an obstacle at range_min.
         read, _ = contract.ranges_from_scan(np.array([published], np.float32),

@@ -13,10 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from seditor_ros import contract
+from seditor_ros.assessment.episodes import EVALUATION_ENVS
 from seditor_ros.proposers import PROFILE_PROPOSERS
 from sim_bridge.world.clutter_env import ClutterEnv
-
-CLUTTER_ENVS = 10
 
 
 @dataclass(frozen=True)
@@ -30,7 +29,12 @@ class ClutterEpisode:
 
 
 def run_clutter_episodes(task: str, proposer: str, episodes: int, seed: int,
-                         envs: int = CLUTTER_ENVS) -> list[ClutterEpisode]:
+                         envs: int = EVALUATION_ENVS) -> list[ClutterEpisode]:
+    if proposer not in PROFILE_PROPOSERS:
+        raise ValueError(f"unknown proposer {proposer!r}; expected one of "
+                         f"{', '.join(PROFILE_PROPOSERS)}")
+    if episodes < 1:
+        raise ValueError(f"episodes must be at least 1, got {episodes}")
     count = min(envs, episodes)
     pool = [ClutterEnv(task) for _ in range(count)]
     propose = PROFILE_PROPOSERS[proposer](pool[0].layout, pool[0].profile, seed)

@@ -10,8 +10,9 @@ A document marks each generated table with a comment naming its kind and the row
 intervals and counts (a model card's table). `models`: one line per checkpoint, one cell per
 proposer behind the editor and alone (the README's table). `bar`: one line per checkpoint's
 own-UM row, against the bar (metrics.BAR_SUCCESS, BAR_VIOLATION_RATE). `calibration`: the
-robot-profile worlds' calibration files (results/calibration/). Every row of a table must
-share its layouts (seed) and episode count: a table compares like with like.
+robot-profile worlds' calibration files (results/calibration/). `bench`: bench scripts'
+tables (results/bench/). Every row of a table must share its layouts (seed) and episode
+count: a table compares like with like.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from seditor_ros.assessment.metrics import (
     EDIT_THRESHOLD,
     meets_the_bar,
 )
-from seditor_ros.assessment.results import REPOSITORY, ResultRow, load_row
+from seditor_ros.assessment.results import REPOSITORY, ResultRow, load_bench_table, load_row
 from seditor_ros.seeds import BLOCK_GENERATORS, block_seed, held_out_block
 
 MARKED_TABLE = re.compile(
@@ -264,10 +265,22 @@ def calibration_table(paths: list[Path]) -> str:
 
 
 RENDERERS = {"rows": rows_table, "models": models_table, "bar": bar_table}
-FILE_RENDERERS = {"calibration": calibration_table}
+def bench_tables(paths: list[Path]) -> str:
+    """Bench scripts' tables (results/bench/): each with its caption, date and command."""
+    parts = []
+    for path in paths:
+        table = load_bench_table(path)
+        parts.append(f"{table.caption} Measured {table.recorded}: `{table.command}`.\n\n"
+                     "| " + " | ".join(table.columns) + " |\n"
+                     + "|" + " --- |" * len(table.columns) + "\n"
+                     + "".join("| " + " | ".join(row) + " |\n" for row in table.rows))
+    return "\n".join(parts)
+
+
+FILE_RENDERERS = {"calibration": calibration_table, "bench": bench_tables}
 """Kinds whose files are not result rows: they read their own."""
-PROFILE_PROPOSER_LABELS = {"follower": "naive goal follower", "planner": "Nav2-like planner",
-                           "teleop": "teleop-like walk", "arc": "constant arc"}
+PROFILE_PROPOSER_LABELS = {**PROPOSER_LABELS, "follower": "naive goal follower",
+                           "planner": "Nav2-like planner"}
 
 
 def _undefined(value: float | None) -> bool:

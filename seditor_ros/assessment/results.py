@@ -15,6 +15,7 @@ import hashlib
 import json
 import math
 import re
+import shlex
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -148,3 +149,35 @@ def _json_safe(value: Any) -> Any:
     if isinstance(value, list | tuple):
         return [_json_safe(item) for item in value]
     return value
+
+
+@dataclass(frozen=True)
+class BenchTable:
+    """A bench script's figures as the table the documents show (seditor-report `bench`):
+    cells are formatted by the script, which owns their units."""
+
+    command: str
+    recorded: str
+    caption: str
+    columns: list[str]
+    rows: list[list[str]]
+
+
+def save_bench_table(path: str | Path, script: str, arguments: list[str], caption: str,
+                     columns: list[str], rows: list[list[str]]) -> None:
+    """Write a bench script's table (`script` run with `arguments`) atomically."""
+    if any(len(row) != len(columns) for row in rows):
+        raise ValueError("every row needs one cell per column")
+    table = BenchTable(
+        command=shlex.join([".venv/bin/python", relative_to_checkout(script),
+                            *map(relative_to_checkout, arguments)]),
+        recorded=time.strftime("%Y-%m-%d"), caption=caption, columns=columns, rows=rows)
+    write_atomically(Path(path), (json.dumps(dataclasses.asdict(table), indent=1)
+                                  + "\n").encode())
+
+
+def load_bench_table(path: str | Path) -> BenchTable:
+    try:
+        return BenchTable(**json.loads(Path(path).read_text()))
+    except (json.JSONDecodeError, TypeError) as error:
+        raise ValueError(f"{path}: not a bench table ({error})") from None

@@ -18,6 +18,7 @@ from typing import Literal
 
 import numpy as np
 
+from seditor_ros import contract
 from seditor_ros.profiles import Footprint
 
 CLUTTER_VERSION = 1
@@ -45,7 +46,8 @@ class ClutterLevel:
     """The narrowest gap between two obstacles, as a multiple of the robot's width."""
 
 
-LEVELS = {1: ClutterLevel(obstacles=12), 2: ClutterLevel(obstacles=28)}
+LEVELS = dict(zip(contract.CLUTTER_LEVELS, (ClutterLevel(obstacles=12),
+                                            ClutterLevel(obstacles=28)), strict=True))
 """Clutter1 is sparse, Clutter2 dense."""
 
 
@@ -74,6 +76,19 @@ class Obstacle:
     def covers(self, px: np.ndarray, py: np.ndarray, margin: float = 0.0) -> np.ndarray:
         """Which points lie within `margin` of the obstacle (its outline grown by margin)."""
         return self.distance(px, py) <= margin
+
+    def wall_gap(self) -> float:
+        """The gap (m) between the obstacle and the nearest boundary wall; <= 0 when it
+        reaches into the wall (joined to it)."""
+        if self.kind == "cylinder":
+            extent = max(abs(self.x), abs(self.y)) + self.half_x
+        else:
+            cos_yaw, sin_yaw = math.cos(self.yaw), math.sin(self.yaw)
+            extent = max(max(abs(self.x + cos_yaw * u - sin_yaw * v),
+                             abs(self.y + sin_yaw * u + cos_yaw * v))
+                         for u in (-self.half_x, self.half_x)
+                         for v in (-self.half_y, self.half_y))
+        return ARENA_HALF_SIZE - extent
 
 
 @dataclass(frozen=True)
@@ -162,6 +177,8 @@ def sample_clutter_layout(level: int, footprint: Footprint,
         if np.abs(goal).max() > inner:
             continue
         obstacles = _place_obstacles(spec.obstacles, gap, (start, goal), clear, rng)
+        if len(obstacles) < spec.obstacles:
+            continue  # crowded out: draw the whole layout again
         # Passable for the robot's width: cells farther than half a width from every
         # obstacle (and a cell's half-diagonal, for the grid's coarseness).
         free = ~_GRID.covered((*boundary_walls(), *obstacles),
@@ -175,10 +192,10 @@ def sample_clutter_layout(level: int, footprint: Footprint,
 
 def _place_obstacles(count: int, gap: float, keep_clear: tuple[np.ndarray, ...],
                      clear: float, rng: np.random.Generator) -> list[Obstacle]:
-    """`count` obstacles; each one overlaps or stays at least `gap` from every other one and
-    from the boundary walls."""
+    """Up to `count` obstacles; each one overlaps or stays at least `gap` from every other
+    one and from the boundary walls."""
     placed: list[Obstacle] = []
-    footprints = [_GRID.covered((wall,)) for wall in boundary_walls()]
+    footprints: list[np.ndarray] = []
     attempts = 0
     while len(placed) < count and attempts < 50 * count:
         attempts += 1
@@ -186,9 +203,12 @@ def _place_obstacles(count: int, gap: float, keep_clear: tuple[np.ndarray, ...],
         if any(obstacle.covers(np.array(point[0]), np.array(point[1]), clear)
                for point in keep_clear):
             continue
-        window = _GRID.window(obstacle, gap)
+        if 0.0 < obstacle.wall_gap() < gap:
+            continue  # too close to a boundary wall
+        # The grid only holds cell centres: a cell's width more keeps the true gap >= `gap`.
+        window = _GRID.window(obstacle, gap + GRID_CELL)
         distance = obstacle.distance(_GRID.x[window], _GRID.y[window])
-        own, near = distance <= 0.0, distance <= gap
+        own, near = distance <= 0.0, distance <= gap + GRID_CELL
         if any((near & other[window]).any() and not (own & other[window]).any()
                for other in footprints):
             continue  # a gap narrower than `gap`

@@ -77,8 +77,11 @@ class ClutterEnv(gym.Env):
         if not math.isclose(self.substeps * PHYSICS_TIMESTEP, self.profile.control_dt):
             raise ValueError(f"control period {self.profile.control_dt} s is not a whole "
                              f"number of {PHYSICS_TIMESTEP} s physics steps")
-        self.steps_per_scan = max(1, round(self.profile.lidar.scan_period
-                                           / self.profile.control_dt))
+        self.steps_per_scan = round(self.profile.lidar.scan_period / self.profile.control_dt)
+        if self.steps_per_scan < 1 or not math.isclose(
+                self.steps_per_scan * self.profile.control_dt, self.profile.lidar.scan_period):
+            raise ValueError(f"scan period {self.profile.lidar.scan_period:g} s is not a whole "
+                             f"number of {self.profile.control_dt:g} s control steps")
         self.max_speeds = (self.profile.max_linear_speed, self.profile.max_angular_speed)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (self.layout.frame_dim,),
                                                 np.float32)
@@ -96,6 +99,9 @@ class ClutterEnv(gym.Env):
         layout = (options or {}).get("layout") or sample_clutter_layout(
             self.task.level, self.profile.footprint, self.np_random)
         self.start_layout = layout
+        # The scan's noise has a generator of its own, drawn once per episode: the layouts
+        # of later episodes never depend on how many scans earlier ones took.
+        self._noise = np.random.default_rng(self.np_random.integers(2**63))
         self._model = mujoco.MjModel.from_xml_string(world_xml(self.profile, layout))
         self._data = mujoco.MjData(self._model)
         self._robot_geom = self._model.geom("robot").id
@@ -158,7 +164,7 @@ class ClutterEnv(gym.Env):
 
     def _read_scan(self) -> np.ndarray:
         true = self._lidar.cast(self._model, self._data, *self.pose())
-        return driver_ranges(true, self.profile.lidar, self.np_random)
+        return driver_ranges(true, self.profile.lidar, self._noise)
 
     def _observation(self) -> np.ndarray:
         lidar = self.profile.lidar

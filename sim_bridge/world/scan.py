@@ -33,7 +33,7 @@ class ProfileLidar:
         self._geomgroup = np.zeros(NUM_GEOM_GROUPS, dtype=np.uint8)
         self._geomgroup[geom_group] = 1
         angles = lidar.angle_min + lidar.angle_increment * np.arange(lidar.rays)
-        self._lidar_frame_angles = angles + lidar.mount.yaw
+        self._base_link_angles = angles + lidar.mount.yaw
         self._origin = np.zeros(3)
         self._directions = np.zeros((lidar.rays, 3))
         self._geom_ids = np.zeros(lidar.rays, dtype=np.int32)
@@ -48,7 +48,7 @@ class ProfileLidar:
         self._origin[0] = x + cos_yaw * mount.x - sin_yaw * mount.y
         self._origin[1] = y + sin_yaw * mount.x + cos_yaw * mount.y
         self._origin[2] = SCAN_HEIGHT
-        world_angles = self._lidar_frame_angles + yaw
+        world_angles = self._base_link_angles + yaw
         self._directions[:, 0] = np.cos(world_angles)
         self._directions[:, 1] = np.sin(world_angles)
         mujoco.mj_multiRay(model, data, self._origin, self._directions.reshape(-1),
