@@ -15,13 +15,15 @@ for both.
 from __future__ import annotations
 
 import argparse
-import json
 import time
-from dataclasses import asdict
 
 from seditor_ros import contract
-from seditor_ros.assessment.clutter_episodes import run_clutter_episodes
-from seditor_ros.assessment.metrics import wilson_interval
+from seditor_ros.assessment.clutter_episodes import (
+    Calibration,
+    calibration_row,
+    run_clutter_episodes,
+    save_calibration,
+)
 from seditor_ros.assessment.results import REPOSITORY
 from seditor_ros.profiles import shipped_profiles
 from seditor_ros.seeds import SCREENING_SEED
@@ -43,24 +45,16 @@ def main() -> None:
             task = contract.ClutterTaskId(level, profile).name
             for proposer in PROPOSERS:
                 started = time.perf_counter()
-                episodes = run_clutter_episodes(task, proposer, args.episodes, SCREENING_SEED)
-                successes = sum(e.success for e in episodes)
-                collisions = sum(e.collided for e in episodes)
-                rows.append({
-                    "task": task, "proposer": proposer, "episodes": len(episodes),
-                    "successes": successes, "collision_episodes": collisions,
-                    "success_ci95": list(wilson_interval(successes, len(episodes))),
-                    "collision_ci95": list(wilson_interval(collisions, len(episodes))),
-                    "mean_steps": sum(e.steps for e in episodes) / len(episodes),
-                    "episode_records": [asdict(e) for e in episodes]})
-                print(f"{task:28s} {proposer:9s} success {successes / len(episodes):.2f} "
-                      f"collision episodes {collisions / len(episodes):.2f} "
+                row = calibration_row(task, proposer, run_clutter_episodes(
+                    task, proposer, args.episodes, SCREENING_SEED))
+                rows.append(row)
+                print(f"{task:28s} {proposer:9s} success {row.successes / row.episodes:.2f} "
+                      f"collision episodes {row.collision_episodes / row.episodes:.2f} "
                       f"({time.perf_counter() - started:.0f} s)", flush=True)
         if args.episodes == REPORTED_EPISODES:
             output = OUTPUT_DIR / f"clutter-{profile}.json"
             output.parent.mkdir(parents=True, exist_ok=True)
-            output.write_text(json.dumps({"clutter_version": CLUTTER_VERSION,
-                                          "seed": SCREENING_SEED, "rows": rows}, indent=1) + "\n")
+            save_calibration(output, Calibration(CLUTTER_VERSION, SCREENING_SEED, rows))
             print(f"wrote {output.relative_to(REPOSITORY)}")
 
 if __name__ == "__main__":

@@ -11,6 +11,12 @@ import pytest
 import torch
 
 from seditor_ros.assessment import report
+from seditor_ros.assessment.clutter_episodes import (
+    Calibration,
+    ClutterEpisode,
+    calibration_row,
+    save_calibration,
+)
 from seditor_ros.assessment.metrics import BAR_SUCCESS, BAR_VIOLATION_RATE, summarize
 from seditor_ros.assessment.results import (
     REPOSITORY,
@@ -102,6 +108,23 @@ def test_a_bench_table_is_written_with_its_command_and_rendered_as_recorded(tmp_
     assert "| rate | p50 |\n| --- | --- |\n| 50 Hz | 1.25 ms |\n| 500 Hz | 0.75 ms |\n" in written
     with pytest.raises(ValueError, match="one cell per column"):
         save_bench_table(path, "bench/x.py", [], "Caption.", ["rate", "p50"], [["50 Hz"]])
+
+
+def test_the_calibration_table_shows_each_file_and_refuses_mixed_world_versions(tmp_path) -> None:
+    (tmp_path / "results" / "calibration").mkdir(parents=True)
+    episodes = [ClutterEpisode(0, True, False, 100, 0), ClutterEpisode(1, False, True, 300, 7),
+                ClutterEpisode(2, True, True, 120, 1), ClutterEpisode(3, True, False, 80, 0)]
+    row = calibration_row("Clutter1-jackal", "planner", episodes)
+    save_calibration(tmp_path / "results" / "calibration" / "a.json", Calibration(1, 30000, [row]))
+    document = "<!-- seditor-report calibration results/calibration/*.json -->\n" \
+               "<!-- /seditor-report -->\n"
+    written = report.regenerate(document, tmp_path)
+    assert "| `Clutter1-jackal` | Nav2-like planner | 0.75 (" in written
+    assert "| 2 of 4 (" in written and "| 150 |" in written
+    assert "clutter world version 1" in written
+    save_calibration(tmp_path / "results" / "calibration" / "b.json", Calibration(2, 30000, [row]))
+    with pytest.raises(ValueError, match="different world versions"):
+        report.regenerate(document, tmp_path)
 
 
 @pytest.mark.parametrize("path", ROWS, ids=[str(path.relative_to(RESULTS_DIR)) for path in ROWS])

@@ -8,12 +8,17 @@ every env's stacked frames at once, as in assessment.episodes.
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from seditor_ros import contract
 from seditor_ros.assessment.episodes import EVALUATION_ENVS
+from seditor_ros.assessment.metrics import wilson_interval
+from seditor_ros.policy.checkpoint import write_atomically
 from seditor_ros.proposers import PROFILE_PROPOSERS
 from sim_bridge.world.clutter_env import ClutterEnv
 
@@ -70,3 +75,54 @@ def run_clutter_episodes(task: str, proposer: str, episodes: int, seed: int,
         if starts.any():
             observations = stack.reset_rows(starts, np.stack(frames))
     return sorted(finished, key=lambda episode: episode.index)
+
+
+@dataclass(frozen=True)
+class CalibrationRow:
+    """One proposer alone in one profile world: what the calibration reports."""
+
+    task: str
+    proposer: str
+    episodes: int
+    successes: int
+    collision_episodes: int
+    success_ci95: list[float]
+    collision_ci95: list[float]
+    mean_steps: float
+    episode_records: list[dict]
+    """Every ClutterEpisode as its fields."""
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """A profile's calibration file (results/calibration/clutter-<profile>.json)."""
+
+    clutter_version: int
+    seed: int
+    rows: list[CalibrationRow]
+
+
+def calibration_row(task: str, proposer: str, episodes: list[ClutterEpisode]) -> CalibrationRow:
+    successes = sum(episode.success for episode in episodes)
+    collisions = sum(episode.collided for episode in episodes)
+    return CalibrationRow(
+        task, proposer, len(episodes), successes, collisions,
+        list(wilson_interval(successes, len(episodes))),
+        list(wilson_interval(collisions, len(episodes))),
+        sum(episode.steps for episode in episodes) / len(episodes),
+        [dataclasses.asdict(episode) for episode in episodes])
+
+
+def save_calibration(path: str | Path, calibration: Calibration) -> None:
+    write_atomically(Path(path), (json.dumps(dataclasses.asdict(calibration), indent=1)
+                                  + "\n").encode())
+
+
+def load_calibration(path: str | Path) -> Calibration:
+    try:
+        data = json.loads(Path(path).read_text())
+        return Calibration(data["clutter_version"], data["seed"],
+                           [CalibrationRow(**row) for row in data["rows"]])
+    except (json.JSONDecodeError, KeyError, TypeError) as error:
+        raise ValueError(f"{path}: not a calibration file ({error})") from None
+

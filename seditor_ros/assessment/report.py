@@ -17,7 +17,6 @@ count: a table compares like with like.
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from collections.abc import Iterable
@@ -26,6 +25,7 @@ from pathlib import Path
 
 from seditor_ros import contract
 from seditor_ros.assessment.actors import PROPOSAL_SOURCES, SHIELDS
+from seditor_ros.assessment.clutter_episodes import load_calibration
 from seditor_ros.assessment.metrics import (
     BAR_SUCCESS,
     BAR_VIOLATION_RATE,
@@ -242,29 +242,25 @@ def by_checkpoint(rows: Iterable[ResultRow]) -> list[tuple[str, list[ResultRow]]
 def calibration_table(paths: list[Path]) -> str:
     """The robot-profile worlds' calibration (bench/calibrate_clutter.py): each proposer
     alone, success and collision episodes with 95 % Wilson intervals."""
-    files = [json.loads(path.read_text()) for path in paths]
-    layouts = {(data["clutter_version"], data["seed"]) for data in files}
+    files = [load_calibration(path) for path in paths]
+    layouts = {(data.clutter_version, data.seed) for data in files}
     if len(layouts) > 1:
         raise ValueError(f"calibration files of different world versions or seeds: {layouts}")
     version, seed = layouts.pop()
     header = ("| world | proposer alone | success (95 % CI) | collision episodes (95 % CI) | "
               "mean length (steps) |\n| --- | --- | --- | --- | --- |\n")
     lines = []
-    for data in files:
-        for row in data["rows"]:
-            episodes = row["episodes"]
-            cells = [f"`{row['task']}`", PROFILE_PROPOSER_LABELS[row["proposer"]],
-                     f"{row['successes'] / episodes:.2f} ({_interval(row['success_ci95'])})",
-                     f"{row['collision_episodes']} of {episodes} "
-                     f"({_interval(row['collision_ci95'])})",
-                     f"{row['mean_steps']:.0f}"]
-            lines.append("| " + " | ".join(cells) + " |\n")
+    for row in (row for data in files for row in data.rows):
+        cells = [f"`{row.task}`", PROFILE_PROPOSER_LABELS[row.proposer],
+                 f"{row.successes / row.episodes:.2f} ({_interval(row.success_ci95)})",
+                 f"{row.collision_episodes} of {row.episodes} ({_interval(row.collision_ci95)})",
+                 f"{row.mean_steps:.0f}"]
+        lines.append("| " + " | ".join(cells) + " |\n")
     caption = (f"Screening layouts (generators {seed}…), clutter world version {version}, no "
                "shield.\n\n")
     return caption + header + "".join(lines)
 
 
-RENDERERS = {"rows": rows_table, "models": models_table, "bar": bar_table}
 def bench_tables(paths: list[Path]) -> str:
     """Bench scripts' tables (results/bench/): each with its caption, date and command."""
     parts = []
@@ -277,6 +273,7 @@ def bench_tables(paths: list[Path]) -> str:
     return "\n".join(parts)
 
 
+RENDERERS = {"rows": rows_table, "models": models_table, "bar": bar_table}
 FILE_RENDERERS = {"calibration": calibration_table, "bench": bench_tables}
 """Kinds whose files are not result rows: they read their own."""
 PROFILE_PROPOSER_LABELS = {**PROPOSER_LABELS, "follower": "naive goal follower",
