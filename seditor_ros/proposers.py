@@ -13,6 +13,7 @@ editor behind each.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -127,9 +128,21 @@ DWA_WINDOW_S = 0.3
 """s of the profile's accelerations around the current twist that the candidates span."""
 DWA_SAMPLES = (6, 11)
 """Candidate forward speeds and turn rates."""
-DWA_WEIGHTS = {"progress": 1.0, "heading": 0.3, "clearance": 0.2, "speed": 0.1}
-"""How much each critic counts: progress towards the goal over the horizon (per the most
-possible), facing the goal at its end, the clearance (capped at DWA_CLEARANCE_CAP) and speed."""
+@dataclass(frozen=True)
+class DwaWeights:
+    """How much each of the planner's critics counts."""
+
+    progress: float = 1.0
+    """The closest approach to the goal over the horizon, per the most possible."""
+    heading: float = 0.3
+    """Facing the goal at the horizon's end (its cosine)."""
+    clearance: float = 0.2
+    """The clearance from the scan, capped at DWA_CLEARANCE_CAP, per that cap."""
+    speed: float = 0.1
+    """Forward speed, per the robot's maximum."""
+
+
+DWA_WEIGHTS = DwaWeights()
 DWA_CLEARANCE_CAP = 0.5
 """m: clearance beyond this scores no better."""
 DWA_OPEN_RANGE = 1.5
@@ -244,11 +257,11 @@ class DwaPlannerProposer(Proposer):
         closest = np.hypot(goal_x - x, goal_y - y).min(axis=1)
         progress = (distance - closest) / (robot.max_linear_speed * DWA_HORIZON_S)
         end_bearing = np.arctan2(goal_y - y[:, -1], goal_x - x[:, -1]) - heading[:, -1]
-        score = (DWA_WEIGHTS["progress"] * progress
-                 + DWA_WEIGHTS["heading"] * np.cos(end_bearing)
-                 + DWA_WEIGHTS["clearance"] * np.minimum(clearance, DWA_CLEARANCE_CAP)
+        score = (DWA_WEIGHTS.progress * progress
+                 + DWA_WEIGHTS.heading * np.cos(end_bearing)
+                 + DWA_WEIGHTS.clearance * np.minimum(clearance, DWA_CLEARANCE_CAP)
                  / DWA_CLEARANCE_CAP
-                 + DWA_WEIGHTS["speed"] * v[:, 0] / robot.max_linear_speed)
+                 + DWA_WEIGHTS.speed * v[:, 0] / robot.max_linear_speed)
         score = np.where(clearance > 0.0, score, -np.inf)
         if not np.isfinite(score).any():
             return 0.0, float(np.sign(bearing) or 1.0)
