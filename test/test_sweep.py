@@ -168,6 +168,7 @@ def test_trials_are_named_from_the_grid_and_bad_configs_fail_before_ray(tmp_path
     assert not (tmp_path / "never").exists()
 
 
+@pytest.mark.timeout(600)  # two trials and a resume, on a loaded machine
 def test_a_killed_sweep_resumes_skipping_finished_trials(tmp_path, monkeypatch, capsys) -> None:
     monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
     sweep_dir = tmp_path / "sweep"
@@ -179,13 +180,17 @@ def test_a_killed_sweep_resumes_skipping_finished_trials(tmp_path, monkeypatch, 
                                    "--max-concurrent", "1"], stdout=log, stderr=log)
     below_driver = Descendants(driver.pid)
     try:
-        deadline = time.monotonic() + 120
+        # Generous: on a loaded 2-core machine (two test workers and more) the first trial
+        # alone can take minutes.
+        deadline = time.monotonic() + 240
         while time.monotonic() < deadline:
             first, second = saved_counters(done), saved_counters(killed)
             if first and first["env_steps"] >= ENV_STEPS and second:
                 break
             assert driver.poll() is None, (tmp_path / "driver.log").read_text()
             time.sleep(0.05)
+        else:
+            pytest.fail("the second trial saved no counters within 240 s")
         os.kill(driver.pid, signal.SIGKILL)
         driver.wait(timeout=10)
     finally:
