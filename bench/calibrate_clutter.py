@@ -27,7 +27,6 @@ from seditor_ros.assessment.clutter_episodes import (
 from seditor_ros.assessment.results import REPOSITORY
 from seditor_ros.profiles import shipped_profiles
 from seditor_ros.seeds import SCREENING_SEED
-from sim_bridge.world.clutter import CLUTTER_VERSION
 
 OUTPUT_DIR = REPOSITORY / "results" / "calibration"
 PROPOSERS = ("follower", "planner")
@@ -54,7 +53,8 @@ def main() -> None:
         if args.episodes == REPORTED_EPISODES:
             output = OUTPUT_DIR / f"clutter-{profile}.json"
             output.parent.mkdir(parents=True, exist_ok=True)
-            save_calibration(output, Calibration(CLUTTER_VERSION, SCREENING_SEED, rows))
+            calibration = Calibration(contract.PROFILE_LAYOUT_VERSION, SCREENING_SEED, rows)
+            save_calibration(output, calibration)
             print(f"wrote {output.relative_to(REPOSITORY)}")
 
 if __name__ == "__main__":

@@ -20,7 +20,6 @@ import numpy as np
 from seditor_ros import contract
 from seditor_ros.contract import ObservationLayout
 from seditor_ros.planner import goal_seeking_action, pursuit_action
-from seditor_ros.profiles import RobotProfile
 
 TELEOP_TIME_CONSTANT_S = 1.0
 """A teleoperator's command drifts back to cruising within about a second."""
@@ -110,7 +109,7 @@ class ArcProposer(Proposer):
 
 FOREIGN_PROPOSERS: dict[str, Callable[[ObservationLayout, int], Proposer]] = {
     "planner": lambda layout, seed: PlannerProposer(layout),
-    "teleop": lambda layout, seed: TeleopProposer(layout.robot_spec.control_dt, seed),
+    "teleop": lambda layout, seed: TeleopProposer(layout.control_dt, seed),
     "arc": lambda layout, seed: ArcProposer(seed),
 }
 """name -> factory(layout, seed) of every proposal source that is not the checkpoint's UM."""
@@ -188,16 +187,16 @@ class DwaPlannerProposer(Proposer):
     sector's first, middle and last ray (the sectors hide where in them it is).
     """
 
-    def __init__(self, layout: contract.ProfileFrameLayout, profile: RobotProfile) -> None:
+    def __init__(self, layout: contract.ProfileFrameLayout) -> None:
         super().__init__()
-        self.layout, self.profile = _needs_goal(layout), profile
-        lidar = profile.lidar
+        self.layout, self.profile = _needs_goal(layout), layout.profile
+        lidar = self.profile.lidar
         first, last = contract.sector_rays(lidar.rays, layout.sectors)
         rays = np.stack([first, (first + last) / 2.0, last], axis=1)  # (sectors, 3)
         angles = lidar.angle_min + lidar.angle_increment * rays + lidar.mount.yaw
         self.directions = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
         self.mount = np.array([lidar.mount.x, lidar.mount.y])
-        self.radius = DWA_FOOTPRINT_SHARE * profile.footprint.circumscribed_radius
+        self.radius = DWA_FOOTPRINT_SHARE * self.profile.footprint.circumscribed_radius
         self.times = np.linspace(DWA_HORIZON_S / 10, DWA_HORIZON_S, 10)
         self.sides = np.zeros(0)
         """Per env: the side (+1 left, -1 right, 0 none yet) of the gap it steers for."""
@@ -294,12 +293,18 @@ class DwaPlannerProposer(Proposer):
         return DWA_OPEN_RANGE, float(angles[best])
 
 
-PROFILE_PROPOSERS: dict[str, Callable[[contract.ProfileFrameLayout, RobotProfile, int],
-                                      Proposer]] = {
-    "follower": lambda layout, profile, seed: FollowerProposer(layout),
-    "planner": lambda layout, profile, seed: DwaPlannerProposer(layout, profile),
-    "teleop": lambda layout, profile, seed: TeleopProposer(profile.control_dt, seed),
-    "arc": lambda layout, profile, seed: ArcProposer(seed),
+PROFILE_PROPOSERS: dict[str, Callable[[contract.ProfileFrameLayout, int], Proposer]] = {
+    "follower": lambda layout, seed: FollowerProposer(layout),
+    "planner": lambda layout, seed: DwaPlannerProposer(layout),
+    "teleop": lambda layout, seed: TeleopProposer(layout.control_dt, seed),
+    "arc": lambda layout, seed: ArcProposer(seed),
 }
-"""name -> factory(layout, profile, seed) of every foreign proposer in a profile world:
-the naive follower, the Nav2-like planner, the teleop-like walk and the arc."""
+"""name -> factory(layout, seed) of every foreign proposer in a profile world: the naive
+follower, the Nav2-like planner, the teleop-like walk and the arc."""
+
+
+def proposers_for(layout: contract.TaskLayout) -> dict[str, Callable[..., Proposer]]:
+    """The foreign proposers of a task's family (factory(layout, seed) by name)."""
+    if isinstance(layout, contract.ProfileFrameLayout):
+        return PROFILE_PROPOSERS
+    return FOREIGN_PROPOSERS

@@ -20,7 +20,7 @@ WALL_IN_THE_WAY = ClutterLayout((0.0, 0.0, 0.0), (4.0, 0.0),
 def drive(task: str, proposer: str, layout: ClutterLayout) -> tuple[bool, int]:
     """(goal reached, steps touching an obstacle) behind `proposer` alone."""
     env = ClutterEnv(task)
-    propose = PROFILE_PROPOSERS[proposer](env.layout, env.profile, 0)
+    propose = PROFILE_PROPOSERS[proposer](env.layout, 0)
     stack = contract.FrameStack(env.layout.frame_stack)
     observations = stack.reset(env.reset(seed=0, options={"layout": layout})[0][None])
     touching, start = 0, np.array([True])
@@ -56,7 +56,7 @@ def test_every_profile_proposer_acts_on_a_batch_in_range(proposer: str) -> None:
     envs = [ClutterEnv("Clutter2-jackal") for _ in range(3)]
     stack = contract.FrameStack(envs[0].layout.frame_stack)
     observations = stack.reset(np.stack([env.reset(seed=i)[0] for i, env in enumerate(envs)]))
-    propose = PROFILE_PROPOSERS[proposer](envs[0].layout, envs[0].profile, 0)
+    propose = PROFILE_PROPOSERS[proposer](envs[0].layout, 0)
     starts = np.ones(3, dtype=bool)
     for _ in range(30):
         actions = propose(observations, starts)

@@ -158,5 +158,5 @@ def test_every_profile_world_is_a_registered_gymnasium_env() -> None:
         task = contract.ClutterTaskId(level, profile)
         env = gym.make(task.gym_id)
         observation, _ = env.reset(seed=0)
-        assert observation.shape == (contract.ProfileFrameLayout(profile, goal=True).frame_dim,)
+        assert observation.shape == (contract.layout_for_task(task).frame_dim,)
         assert env.unwrapped.profile == PROFILES[profile]

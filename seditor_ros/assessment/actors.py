@@ -7,8 +7,9 @@ from collections.abc import Callable
 
 import numpy as np
 
+from seditor_ros import contract
 from seditor_ros.policy.inference import ShieldPolicy
-from seditor_ros.proposers import FOREIGN_PROPOSERS
+from seditor_ros.proposers import FOREIGN_PROPOSERS, PROFILE_PROPOSERS, proposers_for
 from seditor_ros.rule_shield import RuleShieldParameters, load_parameters, shield_actions
 
 SHIELDS = ("learned", "rule", "chained", "none")
@@ -22,9 +23,10 @@ Actor = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 """(stacked observations (N, D), episode_start (N,)) -> (executed a, proposal â), (N, 2)."""
 
 
-PROPOSAL_SOURCES = ("policy", *FOREIGN_PROPOSERS)
+PROPOSAL_SOURCES = ("policy", *dict.fromkeys([*FOREIGN_PROPOSERS, *PROFILE_PROPOSERS]))
 """Who proposes in an evaluation: the checkpoint's own policy (UM), or a foreign source of
-seditor_ros.proposers (the scripted planner, a teleop-like random walk, a constant arc)."""
+seditor_ros.proposers (the scripted planner, a teleop-like random walk, a constant arc; in a
+robot-profile world the planner is the Nav2-like one, and the naive follower joins them)."""
 
 
 def shield_actor(
@@ -43,7 +45,14 @@ def shield_actor(
     if shield not in SHIELDS:
         raise ValueError(f"shield must be one of {SHIELDS}, got {shield!r}")
     layout = policy.layout
-    proposer = None if proposals == "policy" else FOREIGN_PROPOSERS[proposals](layout, seed)
+    foreign = proposers_for(layout)
+    if proposals != "policy" and proposals not in foreign:
+        raise ValueError(f"proposals {proposals!r} are not a source of {layout.robot}'s tasks "
+                         f"(policy, {', '.join(foreign)})")
+    if shield in RULE_SHIELDS and isinstance(layout, contract.ProfileFrameLayout):
+        raise ValueError("the rule shield on a robot profile's footprint is not built yet "
+                         "(issue 31, item 8): use --shield learned or none")
+    proposer = None if proposals == "policy" else foreign[proposals](layout, seed)
     if shield in RULE_SHIELDS and rule_parameters is None:
         rule_parameters = load_parameters(layout.robot)
 

@@ -42,7 +42,7 @@ def run_clutter_episodes(task: str, proposer: str, episodes: int, seed: int,
         raise ValueError(f"episodes must be at least 1, got {episodes}")
     count = min(envs, episodes)
     pool = [ClutterEnv(task) for _ in range(count)]
-    propose = PROFILE_PROPOSERS[proposer](pool[0].layout, pool[0].profile, seed)
+    propose = PROFILE_PROPOSERS[proposer](pool[0].layout, seed)
     stack = contract.FrameStack(pool[0].layout.frame_stack)
     observations = stack.reset(np.stack([env.reset(seed=seed + i)[0]
                                          for i, env in enumerate(pool)]))

@@ -17,15 +17,11 @@ from seditor_ros.envs import EnvPool
 from seditor_ros.seeds import BLOCK_GENERATORS
 
 
-def nearest_cost_distance(
-    layout: contract.ObservationLayout, observations: np.ndarray
-) -> np.ndarray:
-    """(N,) metres to the nearest lidar hit of a cost-carrying group in the newest frame
-    (inf where no such group sees anything)."""
+def nearest_cost_distance(layout: contract.TaskLayout, observations: np.ndarray) -> np.ndarray:
+    """(N,) metres to the nearest reading of what can cause a violation in the newest frame
+    (layout.obstacle_columns; inf where nothing is seen)."""
     newest = observations[:, -layout.frame_dim :]
-    readings = np.max([newest[:, layout.group_slice(group)].max(-1)
-                       for group in contract.cost_groups(layout)], axis=0)
-    return contract.distances_from_lidar(readings)
+    return contract.distances_from_lidar(newest[:, layout.obstacle_columns].max(-1))
 
 
 EVALUATION_ENVS = BLOCK_GENERATORS
@@ -52,7 +48,7 @@ def run_episodes(
                "stuck", "violating_acted")}
     best_distance = np.full(count, np.inf)
     since_progress = np.zeros(count)
-    stuck_steps = round(STUCK_SECONDS / pool.layout.robot_spec.control_dt)
+    stuck_steps = round(STUCK_SECONDS / pool.layout.control_dt)
     episode_start = np.ones(count, dtype=bool)
     finished: list[Episode] = []
     while remaining.any():

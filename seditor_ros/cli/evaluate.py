@@ -96,8 +96,11 @@ def eval_main(argv: list[str] | None = None) -> None:
                         help="success rate of unconstrained SAC at the same budget (for SWU)")
     parser.add_argument("--proposals", choices=PROPOSAL_SOURCES, default="policy",
                         help="proposal source: the checkpoint's own policy (UM), the scripted "
-                             "goal-seeking planner (ignores obstacles), a teleop-like random "
-                             "walk, or a constant arc per episode (never seeks the goal)")
+                             "goal-seeking planner (Safety Gym: ignores obstacles; a robot "
+                             "profile's world: a Nav2-like local planner that avoids them, "
+                             "imperfectly), the naive goal follower (profile worlds), a "
+                             "teleop-like random walk, or a constant arc per episode (never "
+                             "seeks the goal)")
     parser.add_argument("--shield", choices=SHIELDS, default="learned",
                         help="what edits the proposals: the checkpoint's editor, the rule-based "
                              "shield (collision_monitor style, seditor_ros.rule_shield), the "
@@ -129,6 +132,10 @@ def eval_main(argv: list[str] | None = None) -> None:
         print(f"note: held-out block {block} (seed {block_seed(block)}) was reported before "
               f"({'; '.join(earlier)}): these numbers are not fresh; --fresh-block REPORT "
               "claims an unused block", file=sys.stderr)
+    if isinstance(policy.layout, contract.ProfileFrameLayout) and (
+            args.shield in RULE_SHIELDS or args.video):
+        parser.error("a robot profile's task has no rule shield and no video yet (issue 31): "
+                     "use --shield learned or none, without --video")
     shield = args.shield if policy.has_editor or args.shield == "rule" else "none"
     rule_parameters = None
     if shield in RULE_SHIELDS:
@@ -163,7 +170,7 @@ def eval_main(argv: list[str] | None = None) -> None:
                   for name in dict.fromkeys((shield, "none"))]
         titles = [f"{args.proposals} -> {shield} shield", f"{args.proposals} alone"]
         save_animation(side_by_side(traces, titles[: len(traces)]), args.video,
-                       fps=1.0 / policy.layout.robot_spec.control_dt, every=VIDEO_EVERY)
+                       fps=1.0 / policy.layout.control_dt, every=VIDEO_EVERY)
         summary["video"] = str(args.video)
     if args.record:
         command = shlex.join(["seditor-eval", *map(relative_to_checkout, argv or sys.argv[1:])])

@@ -58,11 +58,11 @@ class CheckpointMetadata:
     algorithm: str
     """The training algorithm (networks.ALGORITHMS), e.g. "seditor"."""
     task: str
-    """The task (profile) trained on, e.g. "PointGoal1"."""
+    """The task trained on, e.g. "PointGoal1" or "Clutter1-turtlebot3_burger"."""
     robot: str
-    """The task's robot: "point" or "car"."""
+    """The task's robot: "point" or "car", or a robot profile's name."""
     layout: dict[str, Any]
-    """The observation layout UM sees (contract.ObservationLayout.to_dict)."""
+    """The observation layout UM sees (the task's contract.TaskLayout.to_dict)."""
     frame_stack: int
     """Frames per stacked observation."""
     action: dict[str, Any]
@@ -337,17 +337,17 @@ def policy_metadata(
     forked_from: dict[str, Any] | None = None,
 ) -> CheckpointMetadata:
     """The metadata of a policy checkpoint (everything a node needs to check it)."""
-    task_id = contract.parse_task(task)
+    task_id = contract.parse_any_task(task)
     layout = contract.layout_for_task(task_id)
     editor_layout = contract.editor_layout(layout, editor_inputs)
-    spec = layout.robot_spec
     return CheckpointMetadata(
         algorithm=algorithm,
         task=task_id.name,
-        robot=task_id.robot,
+        robot=layout.robot,
         layout=layout.to_dict(),
         frame_stack=layout.frame_stack,
-        action={"v_max": spec.v_max, "omega_max": spec.omega_max, "control_dt": spec.control_dt},
+        action={"v_max": layout.v_max, "omega_max": layout.omega_max,
+                "control_dt": layout.control_dt},
         edit_function=algorithm_spec(algorithm).edit_function,
         editor_inputs=editor_inputs,
         editor_layout=editor_layout.to_dict(),

@@ -125,7 +125,7 @@ class Trainer:
         run_dir: str | Path,
         command: str = "",
     ) -> None:
-        self.task = contract.parse_task(task).name
+        self.task = contract.parse_any_task(task).name
         self.algorithm_name = algorithm_name
         self.config = config
         self.seed = seed

@@ -10,6 +10,7 @@ import gymnasium as gym
 
 from seditor_ros import contract
 from seditor_ros.profiles import shipped_profiles
+from sim_bridge.world.clutter_env import ClutterEnv
 from sim_bridge.world.env import COST_KEYS, SafetyGymEnv
 from sim_bridge.world.layout import Layout, LayoutError, sample_layout
 from sim_bridge.world.tasks import EPISODE_STEPS, WorldObject, task_spec
@@ -17,6 +18,7 @@ from sim_bridge.world.tasks import EPISODE_STEPS, WorldObject, task_spec
 __all__ = [
     "COST_KEYS",
     "EPISODE_STEPS",
+    "ClutterEnv",
     "Layout",
     "LayoutError",
     "SafetyGymEnv",

@@ -21,8 +21,6 @@ import numpy as np
 from seditor_ros import contract
 from seditor_ros.profiles import Footprint
 
-CLUTTER_VERSION = 1
-"""Bumped whenever layouts, physics or costs change: checkpoints and results record it."""
 ARENA_HALF_SIZE = 5.0
 """m: the arena is the square |x|, |y| <= this, inside its boundary walls."""
 WALL_THICKNESS = 0.1

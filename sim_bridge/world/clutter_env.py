@@ -27,7 +27,6 @@ import numpy as np
 from seditor_ros import contract
 from seditor_ros.profiles import RobotProfile, load_profile
 from sim_bridge.world.clutter import (
-    CLUTTER_VERSION,
     GOAL_TOLERANCE,
     OBSTACLE_HEIGHT,
     ClutterLayout,
@@ -71,8 +70,7 @@ class ClutterEnv(gym.Env):
         self.profile = profile or load_profile(self.task.profile)
         if self.profile.name != self.task.profile:
             raise ValueError(f"profile {self.profile.name!r} for task {self.task.name}")
-        self.version = CLUTTER_VERSION
-        self.layout = contract.ProfileFrameLayout(self.profile.name, goal=True)
+        self.layout = contract.ProfileFrameLayout(self.profile, goal=True)
         self.substeps = round(self.profile.control_dt / PHYSICS_TIMESTEP)
         if not math.isclose(self.substeps * PHYSICS_TIMESTEP, self.profile.control_dt):
             raise ValueError(f"control period {self.profile.control_dt} s is not a whole "

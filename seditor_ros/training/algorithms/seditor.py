@@ -27,7 +27,7 @@ from seditor_ros.policy.networks import (
     edit_action,
     gated,
 )
-from seditor_ros.proposers import FOREIGN_PROPOSERS, Proposer
+from seditor_ros.proposers import Proposer, proposers_for
 from seditor_ros.training.algorithms.common import (
     CONSTRAINT,
     REPLICAS,
@@ -69,7 +69,7 @@ def hinge_distance(q_proposal: torch.Tensor, q_action: torch.Tensor) -> torch.Te
 
 class SEditor(Algorithm):
     def __init__(
-        self, name: str, layout: contract.ObservationLayout, config: TrainConfig, seed: int = 0
+        self, name: str, layout: contract.TaskLayout, config: TrainConfig, seed: int = 0
     ) -> None:
         self.name = name
         self.config = config
@@ -108,7 +108,7 @@ class SEditor(Algorithm):
             self.gate_optimizer = torch.optim.Adam(self.gate.parameters(), lr=lr)
             self._stateful.update(gate=self.gate, gate_optimizer=self.gate_optimizer)
         self.proposers: dict[str, Proposer] = {
-            name: make(layout, seed) for name, make in FOREIGN_PROPOSERS.items()
+            name: make(layout, seed) for name, make in proposers_for(layout).items()
         }
         """Foreign proposal sources of the training envs (and the planner of SE's loss)."""
         self.proposal_mix = config.proposal_mix
