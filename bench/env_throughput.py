@@ -26,6 +26,20 @@ import sim_bridge.world as world
 from seditor_ros import contract
 from seditor_ros.assessment.results import save_bench_table
 
+TARGET_POINTGOAL1 = 5000.0
+"""Steps per CPU second PointGoal1's world must reach (one env, random actions)."""
+TARGET_EVERY_TASK = 2000.0
+"""Steps per CPU second every task's world must reach."""
+
+
+def verdict(per_cpu_second: dict[str, float]) -> str:
+    """Whether the measured tasks meet the targets, naming every task that misses."""
+    misses = [f"{task} {rate:,.0f}" for task, rate in per_cpu_second.items()
+              if rate < (TARGET_POINTGOAL1 if task == "PointGoal1" else TARGET_EVERY_TASK)]
+    return (f"Targets (per CPU second: PointGoal1 at least {TARGET_POINTGOAL1:,.0f}, every "
+            f"task at least {TARGET_EVERY_TASK:,.0f}): "
+            + (f"not met ({', '.join(misses)})." if misses else "met."))
+
 
 @dataclass
 class SingleResult:
@@ -85,6 +99,7 @@ def main() -> None:
                         help="also write the figures as a table for seditor-report")
     args = parser.parse_args()
     rows = []
+    per_cpu_second: dict[str, float] = {}
 
     print(f"{'task':<14}{'single steps/s':>16}{'per CPU s':>11}{'sync x' + str(args.num_envs):>11}"
           f"{'cost rate':>11}{'episodes':>10}{'success':>9}")
@@ -97,6 +112,7 @@ def main() -> None:
         success = f"{single.successes / single.episodes:.2f}" if single.episodes else "-"
         print(f"{task:<14}{single.steps_per_second:>16,.0f}{single.steps_per_cpu_second:>11,.0f}"
               f"{vector}{single.cost_rate:>11.3f}{single.episodes:>10}{success:>9}", flush=True)
+        per_cpu_second[task] = single.steps_per_cpu_second
         rows.append([task, f"{single.steps_per_second:,.0f}",
                      f"{single.steps_per_cpu_second:,.0f}", vector.strip()])
     for task in args.async_tasks:
@@ -107,7 +123,7 @@ def main() -> None:
             args.record, __file__, sys.argv[1:],
             f"The world with random actions, resets included: {args.steps:,} steps per task "
             f"in one process, and {args.vector_steps:,} env-steps in a gymnasium SyncVectorEnv "
-            f"of {args.num_envs} envs.",
+            f"of {args.num_envs} envs. {verdict(per_cpu_second)}",
             ["task", "steps/s, one env", "per CPU second", f"env-steps/s, {args.num_envs} envs"],
             rows)
 

@@ -65,7 +65,7 @@ def changed_layout_checkpoint(tmp_path, **changes):
 def test_a_checkpoint_of_another_scan_or_robot_is_refused_naming_the_difference(
         tmp_path) -> None:
     other_scan = {**contract.layout_for_task(TASK).to_dict()["scan"], "rays": 720}
-    with pytest.raises(CheckpointError, match="scan: checkpoint has .*'rays': 720"):
+    with pytest.raises(CheckpointError, match=r"scan: checkpoint has .*'rays': 720"):
         ShieldPolicy.load(changed_layout_checkpoint(tmp_path, scan=other_scan))
     with pytest.raises(CheckpointError, match="robot"):
         ShieldPolicy.load(changed_layout_checkpoint(tmp_path), contract.layout_for_task(
