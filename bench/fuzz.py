@@ -39,6 +39,8 @@ import fuzz_properties as properties
 from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 
+from seditor_ros.assessment.results import save_bench_table
+
 
 @dataclass
 class Failure:
@@ -150,6 +152,8 @@ def main() -> None:
                         help=f"properties to run (default: all): {', '.join(names)}")
     parser.add_argument("--seed", type=int, help="hypothesis seed (default: a random one)")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    parser.add_argument("--record", type=Path, metavar="TABLE.json",
+                        help="also write the table as data (seditor-report's bench kind)")
     parser.add_argument("--node-logs", action="store_true",
                         help="show the nodes' log (each fail-safe cause) on stderr")
     args = parser.parse_args()
@@ -164,6 +168,14 @@ def main() -> None:
     else:
         print(f"seed {random_seed}, {args.examples} examples per property and target\n")
         print_table(results, total)
+    if args.record:
+        save_bench_table(
+            args.record, __file__, sys.argv[1:],
+            f"Hostile inputs, hypothesis seed {random_seed}, {args.examples} examples per "
+            f"property and target: {sum(r.examples for r in results):,} examples, "
+            f"{sum(len(r.failures) for r in results)} failures, {total:.0f} s.",
+            ["property", "target", "examples", "failures"],
+            [[r.property, r.target, f"{r.examples:,}", str(len(r.failures))] for r in results])
     raise SystemExit(1 if any(result.failures for result in results) else 0)
 
 
