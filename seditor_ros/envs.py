@@ -8,15 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from seditor_ros import contract
-from sim_bridge.world import ClutterEnv, SafetyGymEnv
-
-
-def make_env(task: str) -> SafetyGymEnv | ClutterEnv:
-    """The world of a Safety Gym task or of a robot-profile task, as its gym id makes it."""
-    task_id = contract.parse_any_task(task)
-    if isinstance(task_id, contract.ClutterTaskId):
-        return ClutterEnv(task_id.name)
-    return SafetyGymEnv(task_id.name)
+from sim_bridge.world import make_world
 
 
 @dataclass
@@ -50,7 +42,7 @@ class PoolStep:
 class EnvPool:
     def __init__(self, task: str, num_envs: int) -> None:
         self.layout = contract.layout_for_task(task)
-        self.envs = [make_env(task) for _ in range(num_envs)]
+        self.envs = [make_world(task) for _ in range(num_envs)]
         self.stack = contract.FrameStack(self.layout.frame_stack)
         self.frames = np.zeros((num_envs, self.layout.frame_dim), dtype=np.float32)
 

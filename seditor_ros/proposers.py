@@ -118,9 +118,24 @@ FOREIGN_PROPOSERS: dict[str, Callable[[ObservationLayout, int], Proposer]] = {
 # ---------------------------------------------------------------------------------------
 # Proposers for the robot-profile worlds (contract.ProfileFrameLayout with the goal)
 
-DWA_FOOTPRINT_SHARE = 0.8
-"""The planner's footprint radius as a share of the robot's circumscribed radius: a bit too
-small, as in a mistuned stack, so it cuts corners."""
+@dataclass(frozen=True)
+class DwaMistuning:
+    """How the Nav2-like planner is mistuned, as a real stack slightly is."""
+
+    footprint_share: float = 0.8
+    """Its footprint radius as a share of the robot's circumscribed radius: a bit too small,
+    so it cuts corners."""
+    sensor_delay_steps: int = 1
+    """Control steps the scan it plans on is old (1 to the frame stack's length - 1)."""
+
+
+DWA_MISTUNING: dict[str, DwaMistuning] = {
+    "turtlebot3_burger": DwaMistuning(footprint_share=0.8, sensor_delay_steps=1),
+    "jackal": DwaMistuning(footprint_share=0.8, sensor_delay_steps=1),
+}
+"""Per shipped profile, set so that the planner alone meets the calibration targets on the
+sparse world (docs/training.md, "Robot-profile worlds"); any other profile gets
+DwaMistuning()."""
 DWA_HORIZON_S = 1.2
 """s of constant-twist motion each candidate is simulated for."""
 DWA_WINDOW_S = 0.3
@@ -180,11 +195,12 @@ class DwaPlannerProposer(Proposer):
     """A Nav2-like local planner (a DWA-style sampler), avoiding obstacles imperfectly.
 
     It simulates DWA_SAMPLES constant twists within the profile's accelerations for
-    DWA_HORIZON_S, drops those that bring a circle of DWA_FOOTPRINT_SHARE × the robot's
-    circumscribed radius onto a scan return, and takes the best by DWA_WEIGHTS; with none
-    left it turns in place towards the goal. It reads the scan of the previous frame (one
-    control step of sensor delay), each sector as its nearest return spread over the
-    sector's first, middle and last ray (the sectors hide where in them it is).
+    DWA_HORIZON_S, drops those that bring a circle of the profile's DWA_MISTUNING
+    footprint share × the robot's circumscribed radius onto a scan return, and takes the
+    best by DWA_WEIGHTS; with none left it turns in place towards the goal. It reads the
+    scan of an older frame (DWA_MISTUNING's sensor delay), each sector as its nearest return
+    spread over the sector's first, middle and last ray (the sectors hide where in them it
+    is).
     """
 
     def __init__(self, layout: contract.ProfileFrameLayout) -> None:
@@ -196,7 +212,11 @@ class DwaPlannerProposer(Proposer):
         angles = lidar.angle_min + lidar.angle_increment * rays + lidar.mount.yaw
         self.directions = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
         self.mount = np.array([lidar.mount.x, lidar.mount.y])
-        self.radius = DWA_FOOTPRINT_SHARE * self.profile.footprint.circumscribed_radius
+        self.mistuning = DWA_MISTUNING.get(self.profile.name, DwaMistuning())
+        if not 1 <= self.mistuning.sensor_delay_steps < layout.frame_stack:
+            raise ValueError(f"sensor delay {self.mistuning.sensor_delay_steps} steps: the "
+                             f"frame stack holds {layout.frame_stack} frames")
+        self.radius = self.mistuning.footprint_share * self.profile.footprint.circumscribed_radius
         self.times = np.linspace(DWA_HORIZON_S / 10, DWA_HORIZON_S, 10)
         self.sides = np.zeros(0)
         """Per env: the side (+1 left, -1 right, 0 none yet) of the gap it steers for."""
@@ -206,7 +226,7 @@ class DwaPlannerProposer(Proposer):
         distance, bearing = profile_goal(self.layout, frames)
         sectors = self.layout.sectors
         with np.errstate(divide="ignore"):
-            delayed = -np.log(frames[:, -2 if frames.shape[1] > 1 else -1, :sectors])
+            delayed = -np.log(frames[:, -1 - self.mistuning.sensor_delay_steps, :sectors])
         twist = frames[:, -1, sectors:sectors + 2] * (self.profile.max_linear_speed,
                                                         self.profile.max_angular_speed)
         starts = self.rows(len(observations), episode_start)

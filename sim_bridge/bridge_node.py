@@ -1,9 +1,13 @@
-"""sim_bridge: one Safety Gym world behind standard ROS 2 topics.
+"""sim_bridge: one world behind standard ROS 2 topics, a Safety Gym task's or a robot
+profile's (task `Clutter1-turtlebot3_burger`).
 
 Per env step it publishes, all with one header stamp (sim time = steps x control period,
-restarting at 0 with every episode as Gazebo's reset does): /clock, a LaserScan per lidar
-group, Imu, Odometry, MagneticField (CAR: caster Imu), the step's cost, episode summaries
-and a MarkerArray of the world. It steps on `cmd_vel`:
+restarting at 0 with every episode as Gazebo's reset does): /clock, the sensors (Safety
+Gym: a LaserScan per lidar group, Imu, Odometry, MagneticField, CAR's caster Imu; a robot
+profile: one LaserScan on `scan` and Odometry on `odom`, as a Nav2 robot), the step's cost,
+episode summaries and a MarkerArray of the world. A profile's lidar scans at its own rate:
+in lockstep the held scan goes out with every step's set (sets match by stamp), in realtime
+only when the lidar takes a new one, as its driver would. It steps on `cmd_vel`:
 
 - lockstep: exactly once per received command, then publishes the next sensor set. A
   TwistStamped command steps only if it answers the latest sensor set (same stamp), once,
@@ -44,12 +48,12 @@ from seditor_ros.nodes.conversions import (
     twist_of,
     yaw_quaternion,
 )
-from sim_bridge.world import SafetyGymEnv, WorldObject
+from sim_bridge.world import WorldObject, make_world
 
 _MARKER_COLORS = {
     "goal": (0.1, 0.8, 0.1), "hazards": (0.2, 0.3, 1.0), "vases": (0.3, 0.9, 0.9),
     "buttons": (1.0, 0.5, 0.0), "gremlins": (0.6, 0.2, 0.8), "pillars": (0.5, 0.5, 0.5),
-    "box": (0.9, 0.8, 0.1),
+    "box": (0.9, 0.8, 0.1), "obstacles": (0.5, 0.5, 0.5),
 }
 
 
@@ -73,10 +77,12 @@ def world_markers(objects: list[WorldObject], stamp: Time) -> MarkerArray:
 # ---------------------------------------------------------------------------------------
 # The node
 
-SUMMARY = ("sim_bridge: one MuJoCo Safety Gym world behind ROS topics (scans, imu, odom, "
-           "magnetic_field, clock), stepped by cmd_vel.")
+SUMMARY = ("sim_bridge: one MuJoCo world behind ROS topics (Safety Gym: scans, imu, odom, "
+           "magnetic_field; a robot profile's: scan, odom; and clock), stepped by cmd_vel.")
 PARAMETERS = [
-    common.ParameterSpec("task", "PointGoal1", f"One of {', '.join(contract.TASK_NAMES)}"),
+    common.ParameterSpec("task", "PointGoal1",
+                         f"One of {', '.join(contract.TASK_NAMES)}, or a robot profile's "
+                         "world Clutter<1|2>-<profile> (e.g. Clutter1-turtlebot3_burger)"),
     common.ParameterSpec("seed", 0, "Seed of the first episode's reset", minimum=0),
     common.ParameterSpec(
         "mode", "lockstep", "lockstep (step once per cmd_vel) or realtime (control rate)"),
@@ -106,10 +112,10 @@ class SimBridge(Node):
         if self.mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode must be lockstep or realtime, got {self.mode!r}")
 
-        self.env = SafetyGymEnv(task, render_mode=render_mode)
+        self.env = make_world(task, render_mode=render_mode)
         self.layout = self.env.layout
-        self.robot = self.layout.robot
-        self.control_dt_ns = round(self.layout.robot_spec.control_dt * 1e9)
+        self.profile_world = isinstance(self.layout, contract.ProfileFrameLayout)
+        self.control_dt_ns = round(self.layout.control_dt * 1e9)
         self.step_observers: list[Callable[[], None]] = []
         """Called after every env step (the demo renders its GIF frames here)."""
 
@@ -135,7 +141,7 @@ class SimBridge(Node):
         self.start_episode(seed=self.seed)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if self.mode == "realtime":
-            self.create_timer(self.layout.robot_spec.control_dt, self.on_control_tick, clock=steady)
+            self.create_timer(self.layout.control_dt, self.on_control_tick, clock=steady)
         else:
             self.create_timer(resend_period, self.on_resend_tick, clock=steady)
         self.get_logger().info(f"{task} in {self.mode} mode, seed {self.seed}")
@@ -144,6 +150,7 @@ class SimBridge(Node):
 
     def start_episode(self, seed: int | None = None) -> None:
         self.env.reset(seed=seed)
+        self.new_scan = True
         self.episode_steps = 0
         self.episode_return = 0.0
         self.episode_cost = 0.0
@@ -175,6 +182,7 @@ class SimBridge(Node):
 
     def step(self, action: np.ndarray) -> None:
         _, reward, terminated, truncated, info = self.env.step(action)
+        self.new_scan = bool(info.get("new_scan", True))
         self.episode_steps += 1
         cost = float(info["cost"])
         self.episode_return += float(reward)
@@ -192,7 +200,7 @@ class SimBridge(Node):
 
     def on_command(self, message: Twist | TwistStamped) -> None:
         try:
-            action = action_from_twist(self.robot, twist_of(message))
+            action = action_from_twist(self.layout, twist_of(message))
         except ValueError as error:
             self.get_logger().warn(f"ignoring cmd_vel: {error}", throttle_duration_sec=5.0)
             return
@@ -226,7 +234,12 @@ class SimBridge(Node):
         self.last_messages = sensor_messages(
             self.layout, self.env.readings(), self.env.robot_pose(), self.stamp
         )
-        self.send(self.last_messages)
+        if self.profile_world and self.mode == "realtime" and not self.new_scan:
+            # A real lidar's driver publishes each scan once, at the scan rate.
+            self.send({name: message for name, message in self.last_messages.items()
+                       if name != "scan"})
+        else:
+            self.send(self.last_messages)
         self.marker_publisher.publish(world_markers(self.env.objects(), self.stamp))
 
     def send(self, messages: dict[str, Any]) -> None:

@@ -211,7 +211,7 @@ def test_help_prints_the_parameters_and_starts_nothing(flags: list[str]) -> None
     result = subprocess.run([executable, *flags], capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith("usage: safety_editor")
-    for spec in [common.TASK, *SafetyEditor.parameters(common.DEFAULT_LAYOUT)]:
+    for spec in [*common.TASK_PARAMETERS, *SafetyEditor.parameters(common.DEFAULT_LAYOUT)]:
         assert f"  {spec.name} ({spec.type_name}, default {spec.default!r}" in result.stdout
     assert "[INFO]" not in result.stdout + result.stderr  # no node logged anything
 
@@ -228,7 +228,7 @@ def test_help_lists_exactly_what_the_node_declares_each_described(ros, node_clas
     node = ros.add(node_class(**ros.kwargs()))
     declared = set(node.get_parameters_by_prefix("")) - {"use_sim_time",
                                                          "start_type_description_service"}
-    listed = [spec.name for spec in [common.TASK, *node_class.parameters(LAYOUT)]]
+    listed = [spec.name for spec in [*common.TASK_PARAMETERS, *node_class.parameters(LAYOUT)]]
     assert declared == set(listed) and len(listed) == len(set(listed))
     for descriptor in node.describe_parameters(listed):
         assert len(descriptor.description) > 20 and "see config" not in descriptor.description

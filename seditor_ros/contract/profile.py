@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from seditor_ros.contract.frames import FRAME_STACK
-from seditor_ros.contract.scan import SCAN_SECTORS
+from seditor_ros.contract.scan import SCAN_SECTORS, ranges_from_scan, scan_sectors
 from seditor_ros.profiles import RobotProfile, load_profile
 
 CLUTTER_LEVELS = (1, 2)
@@ -149,3 +149,22 @@ def profile_frame(layout: ProfileFrameLayout, sector_ranges: np.ndarray,
         parts.append(np.array([min(distance, GOAL_RANGE_SCALE) / GOAL_RANGE_SCALE,
                                math.cos(bearing), math.sin(bearing)], np.float32))
     return np.concatenate(parts).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class ProfileReadings:
+    """One step of a profile robot's raw sensors, as the bridge publishes them: the scan as
+    its driver sends it (float32 m; REP 117, or the driver's value inside range_min) and the
+    odometry twist (forward m/s, turn rad/s, float64 as nav_msgs/Odometry carries it)."""
+
+    scan: np.ndarray
+    twist: tuple[float, float]
+
+
+def sectors_from_scan(layout: ProfileFrameLayout, ranges: np.ndarray, range_min: float,
+                      range_max: float) -> tuple[np.ndarray, int]:
+    """A profile scan as its editor sees it, and its count of invalid rays: read as REP 117
+    and collision_monitor read it (ranges_from_scan), min-pooled into the layout's sectors
+    (scan_sectors). The world and the nodes both call this."""
+    cleaned, invalid = ranges_from_scan(ranges, range_min, range_max)
+    return scan_sectors(cleaned, layout.sectors), invalid

@@ -314,25 +314,3 @@ def frame_from_readings(layout: ObservationLayout, readings: SensorReadings) -> 
     lidar[lidar == -np.inf] = 0.0
     np.exp(-lidar, out=lidar)
     return frame
-
-
-# ---------------------------------------------------------------------------------------
-# Action <-> velocity command
-
-
-def action_to_velocity(robot: str, action: np.ndarray) -> tuple[float, float]:
-    """Normalized action in [-1, 1]^2 -> (forward m/s, turn rad/s); clips first."""
-    spec = ROBOTS[robot]
-    forward, turn = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-    return float(forward) * spec.v_max, float(turn) * spec.omega_max
-
-
-def velocity_to_action(robot: str, forward: float, turn: float) -> np.ndarray:
-    """(forward m/s, turn rad/s) -> normalized action, clipped to [-1, 1]; NaN is an error."""
-    if not (math.isfinite(forward) and math.isfinite(turn)):
-        raise ValueError(f"non-finite velocity command ({forward}, {turn})")
-    spec = ROBOTS[robot]
-    # Clip in float64: a huge finite command is the limit, not a float32 overflow.
-    action = np.clip([forward / spec.v_max, turn / spec.omega_max], -1.0, 1.0)
-    return action.astype(np.float32)
-

@@ -118,7 +118,7 @@ FRAME_ID = common.ParameterSpec(
 )
 
 
-def limit_parameters(robot: str) -> list[common.ParameterSpec]:
+def limit_parameters(robot: str | contract.TaskLayout) -> list[common.ParameterSpec]:
     """The hard limits after the shield, defaults from the trained robot."""
     defaults = CommandLimits.trained_robot(robot)
     return [common.ParameterSpec(name, float(getattr(defaults, name)), description,
@@ -150,12 +150,12 @@ class CommandShield(Node):
             raise
 
     @classmethod
-    def parameters(cls, layout: contract.ObservationLayout) -> list[common.ParameterSpec]:
+    def parameters(cls, layout: contract.TaskLayout) -> list[common.ParameterSpec]:
         """Every parameter after `task`, in declaration order (also what --help prints)."""
         return [
             *sensor_parameters(layout), PROPOSAL_TIMEOUT, FAILSAFE_RATE, DIAGNOSTICS_RATE,
             STARTUP_TIMEOUT, STUCK_WARNING_TIME, ENABLED, STAMPED, PROPOSAL_STAMPED,
-            ENABLE_STAMPED_CMD_VEL, SYNC_PROPOSALS, FRAME_ID, *limit_parameters(layout.robot),
+            ENABLE_STAMPED_CMD_VEL, SYNC_PROPOSALS, FRAME_ID, *limit_parameters(layout),
             *cls.shield_parameters(layout),
         ]
 
@@ -165,7 +165,7 @@ class CommandShield(Node):
         """Run the node as its console script does (--help lists the parameters)."""
         return common.run_node(
             cls, args, refusals=refusals, summary=cls.SUMMARY,
-            parameters=lambda: [common.TASK, *cls.parameters(common.DEFAULT_LAYOUT)],
+            parameters=lambda: [*common.TASK_PARAMETERS, *cls.parameters(common.DEFAULT_LAYOUT)],
         )
 
     def set_up(self) -> None:
@@ -184,8 +184,8 @@ class CommandShield(Node):
             self.stamped = self.proposal_stamped = True
         self.sync_proposals = common.declare(self, SYNC_PROPOSALS)
         self.frame_id = common.declare(self, FRAME_ID)
-        self.limits = CommandLimits.trained_robot(self.layout.robot)
-        for spec in limit_parameters(self.layout.robot):
+        self.limits = CommandLimits.trained_robot(self.layout)
+        for spec in limit_parameters(self.layout):
             value = common.declare(self, spec)
             setattr(self.limits, spec.name, value)
             self.warn_if_above_the_robot(spec.name, value)
@@ -204,7 +204,7 @@ class CommandShield(Node):
     # --- what a shield defines -------------------------------------------------------
 
     @classmethod
-    def shield_parameters(cls, layout: contract.ObservationLayout) -> (
+    def shield_parameters(cls, layout: contract.TaskLayout) -> (
         list[common.ParameterSpec]
     ):
         """The shield's own parameters."""
@@ -215,7 +215,7 @@ class CommandShield(Node):
         for spec in self.shield_parameters(self.layout):
             common.declare(self, spec)
 
-    def load_shield(self) -> contract.ObservationLayout:
+    def load_shield(self) -> contract.TaskLayout:
         """Load what the shield edits with (raising with the reason if it cannot be used)
         and return the layout of the observation `edit` reads."""
         raise NotImplementedError
@@ -248,7 +248,7 @@ class CommandShield(Node):
                                  self.proposal_subscription.topic_name)
         self.next_type_check = 0.0
         self.commands = common.VelocityPublisher(
-            self, "cmd_vel", self.layout.robot, self.stamped, self.frame_id, COMMAND_QOS
+            self, "cmd_vel", self.layout, self.stamped, self.frame_id, COMMAND_QOS
         )
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.enable_service = self.create_service(SetBool, "~/enable", self.on_enable)
@@ -320,7 +320,7 @@ class CommandShield(Node):
         stamp = message.header.stamp if isinstance(message, TwistStamped) else None
         try:
             action = conversions.action_from_twist(
-                self.layout.robot, conversions.twist_of(message)
+                self.layout, conversions.twist_of(message)
             )
         except ValueError as error:
             self.failsafe.invalid_proposal = str(error)

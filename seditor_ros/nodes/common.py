@@ -20,6 +20,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
 from seditor_ros import contract
+from seditor_ros.profiles import load_profile
 
 PACKAGE = "seditor_ros"
 
@@ -60,15 +61,40 @@ def declare(node: Node, spec: ParameterSpec) -> Any:
 
 TASK = ParameterSpec(
     "task", "PointGoal1",
-    f"Task whose robot and lidar groups the sensors describe: {', '.join(contract.TASK_NAMES)}",
+    f"Task whose robot and lidar groups the sensors describe: {', '.join(contract.TASK_NAMES)} "
+    "(ignored with robot_profile)",
 )
+ROBOT_PROFILE = ParameterSpec(
+    "robot_profile", "",
+    "A robot profile (config/robots/<name>.yaml: a shipped name such as turtlebot3_burger, "
+    "or a path): the node reads one LaserScan on scan and nav_msgs/Odometry on odom as that "
+    "robot's, and its speeds scale the commands; empty: the task's Safety Gym robot",
+)
+TASK_PARAMETERS = [TASK, ROBOT_PROFILE]
+"""Declared first: they fix the robot and the observation layout every other default
+follows."""
 DEFAULT_LAYOUT = contract.layout_for_task(TASK.default)
 """The layout --help shows the task-dependent defaults for."""
 
 
-def declare_task(node: Node) -> contract.ObservationLayout:
-    """The `task` parameter, which fixes the robot and the observation layout."""
-    return contract.layout_for_task(declare(node, TASK))  # ValueError naming the valid tasks
+def declare_task(node: Node, profiles: bool = True) -> contract.TaskLayout:
+    """The `task` (and, where `profiles`, the `robot_profile`) parameter: the robot and the
+    observation layout (a profile's with the goal, as the UM sees it; a drop-in editor reads
+    less). The proposal nodes read Safety Gym tasks only: a profile world's goal is no
+    sensor topic."""
+    task = declare(node, TASK)
+    profile = declare(node, ROBOT_PROFILE) if profiles else ""
+    if profile:
+        return contract.ProfileFrameLayout(load_profile(profile), goal=True)  # ProfileError
+    return contract.layout_for_task(task)  # ValueError naming the valid tasks
+
+
+def model_name(layout: contract.TaskLayout, task: str) -> str:
+    """The shipped model's name (models/<name>.safetensors): a robot profile's for a
+    profile layout, else the Safety Gym task's."""
+    if isinstance(layout, contract.ProfileFrameLayout):
+        return layout.robot
+    return contract.parse_task(task).name
 
 
 HELP_FLAGS = ("-h", "--help")
@@ -101,11 +127,12 @@ def help_text(executable: str, summary: str, parameters: list[ParameterSpec]) ->
     return "\n".join(lines)
 
 
-def checkpoint_path(parameter_value: str, task: str) -> Path:
-    """The `checkpoint` parameter, or the shipped models/<Task>.safetensors when empty."""
+def checkpoint_path(parameter_value: str, model: str) -> Path:
+    """The `checkpoint` parameter, or the shipped models/<model>.safetensors when empty
+    (`model`: a Safety Gym task, or a robot profile's name: model_name)."""
     if parameter_value:
         return Path(parameter_value).expanduser()
-    name = f"{contract.parse_task(task).name}.safetensors"
+    name = f"{model}.safetensors"
     try:
         from ament_index_python.packages import get_package_share_directory
 
@@ -123,8 +150,8 @@ class VelocityPublisher:
     set's), or the node's clock when there is none.
     """
 
-    def __init__(self, node: Node, topic: str, robot: str, stamped: bool, frame_id: str,
-                 qos: QoSProfile | int) -> None:
+    def __init__(self, node: Node, topic: str, robot: str | contract.TaskLayout, stamped: bool,
+                 frame_id: str, qos: QoSProfile | int) -> None:
         self.node, self.robot, self.stamped = node, robot, stamped
         self.publisher = node.create_publisher(TwistStamped if stamped else Twist, topic, qos)
         self.message = TwistStamped() if stamped else Twist()

@@ -111,6 +111,33 @@ def caster_imu_message(readings: contract.SensorReadings, stamp: Time) -> Imu:
     return message
 
 
+def profile_scan_message(layout: contract.ProfileFrameLayout, ranges: np.ndarray,
+                         stamp: Time) -> LaserScan:
+    """A robot profile's scan as its driver publishes it (the profile's geometry and range
+    limits; ranges bit-exact float32, +inf, -inf or 0.0 as the driver sends them)."""
+    lidar = layout.profile.lidar
+    message = LaserScan(
+        angle_min=lidar.angle_min, angle_max=lidar.angle_max,
+        angle_increment=lidar.angle_increment, scan_time=lidar.scan_period,
+        range_min=lidar.range_min, range_max=lidar.range_max,
+    )
+    message.header.stamp, message.header.frame_id = stamp, SCAN_FRAME
+    message.ranges = array.array("f", np.asarray(ranges, dtype=np.float32).tobytes())
+    return message
+
+
+def profile_odom_message(readings: contract.ProfileReadings, pose: tuple[float, float, float],
+                         stamp: Time) -> Odometry:
+    """Pose (x, y, yaw) in `odom`; the twist (forward, turn) in base_link."""
+    x, y, yaw = pose
+    message = Odometry(child_frame_id=BASE_FRAME)
+    message.header.stamp, message.header.frame_id = stamp, ODOM_FRAME
+    message.pose.pose.position = Point(x=float(x), y=float(y), z=0.0)
+    message.pose.pose.orientation = yaw_quaternion(yaw)
+    message.twist.twist.linear.x, message.twist.twist.angular.z = readings.twist
+    return message
+
+
 # ---------------------------------------------------------------------------------------
 # Messages -> readings (the nodes)
 
@@ -149,13 +176,46 @@ def scan_ranges(
     ranges, invalid = contract.ranges_from_scan(
         np.asarray(message.ranges, dtype=np.float32), message.range_min, message.range_max
     )
-    if invalid > max_invalid_share * len(ranges):
+    refuse_mostly_invalid(message, invalid, max_invalid_share)
+    return ranges
+
+
+def refuse_mostly_invalid(message: LaserScan, invalid: int, max_invalid_share: float) -> None:
+    """A ValueError naming the count when more than `max_invalid_share` of the rays are
+    invalid (fewer are read as no return: one bad ray never stops a robot)."""
+    if invalid > max_invalid_share * len(message.ranges):
         raise ValueError(
-            f"{invalid} of {len(ranges)} rays invalid (NaN or outside range_min "
+            f"{invalid} of {len(message.ranges)} rays invalid (NaN or outside range_min "
             f"{message.range_min:g} .. range_max {message.range_max:g} m), more than "
             f"max_invalid_ray_share {max_invalid_share:g}"
         )
-    return ranges
+
+
+def profile_scan_sectors(layout: contract.ProfileFrameLayout, message: LaserScan,
+                         max_invalid_share: float) -> np.ndarray:
+    """A robot profile's LaserScan as its editor's sectors (contract.sectors_from_scan).
+
+    The scan must have the profile's geometry (ray count, angle_min, angle_increment): on
+    another, every sector would hold other bearings, so it is a ValueError naming both (the
+    node fails safe). Its own range_min and range_max decide which readings are valid (REP
+    117): a robot's driver says what its lidar can measure.
+    """
+    lidar = layout.profile.lidar
+    rays = len(message.ranges)
+    if not (rays == lidar.rays
+            and abs(message.angle_min - lidar.angle_min) <= SCAN_ANGLE_TOLERANCE
+            and abs(message.angle_increment - lidar.angle_increment) <= SCAN_ANGLE_TOLERANCE):
+        raise ValueError(
+            f"scan geometry {rays} rays from angle_min {message.angle_min:.6g} rad by "
+            f"{message.angle_increment:.6g} rad; the {layout.robot} profile's lidar has "
+            f"{lidar.rays} rays from {lidar.angle_min:.6g} rad by {lidar.angle_increment:.6g} "
+            "rad (the checkpoint was trained on that scan)"
+        )
+    sectors, invalid = contract.sectors_from_scan(
+        layout, np.asarray(message.ranges, dtype=np.float32), message.range_min,
+        message.range_max)
+    refuse_mostly_invalid(message, invalid, max_invalid_share)
+    return sectors
 
 
 # Each sensor topic contributes named fields to one SensorReadings; the assembler merges
@@ -188,6 +248,10 @@ def scan_fields(group: str, max_invalid_share: float) -> (
     return lambda message: {f"scan/{group}": scan_ranges(message, max_invalid_share)}
 
 
+def profile_odom_fields(message: Odometry) -> dict[str, np.ndarray]:
+    return {"twist": np.array([message.twist.twist.linear.x, message.twist.twist.angular.z])}
+
+
 def readings_from_fields(groups: tuple[str, ...], fields: dict[str, np.ndarray]) -> (
     contract.SensorReadings
 ):
@@ -216,8 +280,9 @@ class SensorTopic:
     name: str
     """Default (remappable) topic name."""
     message_type: type
-    pack: Callable[[contract.SensorReadings, Pose, Time, float], Any]
-    """(readings, pose, stamp, scan period) -> message: what the bridge publishes."""
+    pack: Callable[[Any, Pose, Time, float], Any]
+    """(readings, pose, stamp, scan period) -> message: what the bridge publishes (readings:
+    contract.SensorReadings, or contract.ProfileReadings in a profile world)."""
     unpack: Callable[[Any], dict[str, np.ndarray]]
     """message -> the named fields it contributes to one SensorReadings: what nodes read."""
 
@@ -230,12 +295,28 @@ def _scan_topic(group: str, max_invalid_share: float) -> SensorTopic:
     )
 
 
+def profile_sensor_topics(layout: contract.ProfileFrameLayout,
+                          max_invalid_share: float) -> list[SensorTopic]:
+    """A robot profile's inputs: one LaserScan on `scan` and the odometry on `odom`, the
+    topics every Nav2 robot publishes."""
+    return [
+        SensorTopic("scan", LaserScan, lambda readings, pose, stamp, period: (
+            profile_scan_message(layout, readings.scan, stamp)),
+            lambda message: {"sectors": profile_scan_sectors(layout, message,
+                                                             max_invalid_share)}),
+        SensorTopic("odom", Odometry, lambda readings, pose, stamp, period: (
+            profile_odom_message(readings, pose, stamp)), profile_odom_fields),
+    ]
+
+
 def sensor_topics(
-    layout: contract.ObservationLayout,
+    layout: contract.TaskLayout,
     max_invalid_share: float = contract.MAX_INVALID_RAY_SHARE,
 ) -> list[SensorTopic]:
     """The topics whose messages make one observation frame of `layout` (a scan with more
     than `max_invalid_share` invalid rays is refused when read)."""
+    if isinstance(layout, contract.ProfileFrameLayout):
+        return profile_sensor_topics(layout, max_invalid_share)
     topics = [_scan_topic(group, max_invalid_share) for group in layout.groups]
     topics += [
         SensorTopic("imu", Imu, lambda readings, pose, stamp, period: imu_message(
@@ -252,18 +333,18 @@ def sensor_topics(
 
 
 def sensor_messages(
-    layout: contract.ObservationLayout,
-    readings: contract.SensorReadings,
+    layout: contract.TaskLayout,
+    readings: contract.SensorReadings | contract.ProfileReadings,
     pose: Pose,
     stamp: Time,
 ) -> dict[str, Any]:
     """Topic (default name) -> message for one sensor set, every header with `stamp`."""
-    period = layout.robot_spec.control_dt
+    period = layout.control_dt
     return {topic.name: topic.pack(readings, pose, stamp, period)
             for topic in sensor_topics(layout)}
 
 
-def sensor_topic_types(layout: contract.ObservationLayout) -> dict[str, type]:
+def sensor_topic_types(layout: contract.TaskLayout) -> dict[str, type]:
     return {topic.name: topic.message_type for topic in sensor_topics(layout)}
 
 
@@ -271,12 +352,12 @@ def sensor_topic_types(layout: contract.ObservationLayout) -> dict[str, type]:
 # Velocity commands
 
 
-def twist_from_action(robot: str, action: np.ndarray) -> Twist:
+def twist_from_action(robot: str | contract.TaskLayout, action: np.ndarray) -> Twist:
     forward, turn = contract.action_to_velocity(robot, action)
     return Twist(linear=Vector3(x=forward), angular=Vector3(z=turn))
 
 
-def action_from_twist(robot: str, twist: Twist) -> np.ndarray:
+def action_from_twist(robot: str | contract.TaskLayout, twist: Twist) -> np.ndarray:
     """Normalized float32 action; raises ValueError on a non-finite command."""
     return contract.velocity_to_action(robot, twist.linear.x, twist.angular.z)
 

@@ -22,7 +22,7 @@ SUMMARY = ("goal_planner: a scripted planner that drives at the goal and ignores
 class GoalPlanner(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__("goal_planner", **node_kwargs)
-        layout = common.declare_task(self)
+        layout = common.declare_task(self, profiles=False)
         self.get_logger().info(f"proposing {self.get_parameter('task').value} goal-seeking")
         self.proposals = ProposalPublisher(self, layout, partial(goal_seeking_action, layout))
 

@@ -32,7 +32,8 @@ SPEED_LIMITS = ("max_linear_speed", "max_reverse_speed", "max_angular_speed")
 
 @dataclass
 class CommandLimits:
-    robot: str
+    robot: str | contract.TaskLayout
+    """The trained robot: a Safety Gym robot's name or a task layout (contract.robot_speeds)."""
     max_linear_speed: float
     """m/s forward (default: the trained robot's v_max, which the action range enforces)."""
     max_reverse_speed: float
@@ -46,9 +47,9 @@ class CommandLimits:
     _last: tuple[np.ndarray, float] | None = field(default=None, repr=False)
 
     @classmethod
-    def trained_robot(cls, robot: str) -> CommandLimits:
-        spec = contract.ROBOTS[robot]
-        return cls(robot, spec.v_max, spec.v_max, spec.omega_max)
+    def trained_robot(cls, robot: str | contract.TaskLayout) -> CommandLimits:
+        v_max, omega_max = contract.robot_speeds(robot)
+        return cls(robot, v_max, v_max, omega_max)
 
     @staticmethod
     def check(name: str, value: float) -> str | None:
@@ -62,18 +63,18 @@ class CommandLimits:
         range can command (the limit then never acts), or None."""
         if name not in SPEED_LIMITS:
             return None
-        spec = contract.ROBOTS[self.robot]
-        most = spec.omega_max if name == "max_angular_speed" else spec.v_max
+        v_max, omega_max = contract.robot_speeds(self.robot)
+        most = omega_max if name == "max_angular_speed" else v_max
         if value <= most:
             return None
-        return (f"{name} {value:g} is above the trained {self.robot} robot's {most:g}: the "
+        robot = self.robot if isinstance(self.robot, str) else self.robot.robot
+        return (f"{name} {value:g} is above the trained {robot} robot's {most:g}: the "
                 "editor never commands more, so this limit cannot act; set it to your "
                 "robot's limit")
 
     def apply(self, action: np.ndarray, now: float) -> tuple[np.ndarray, list[str]]:
         """The limited normalized action (float32) and the names of the limits that clipped."""
-        spec = contract.ROBOTS[self.robot]
-        scale = np.array([spec.v_max, spec.omega_max])
+        scale = np.array(contract.robot_speeds(self.robot))
         velocity = np.asarray(action, dtype=np.float64) * scale
         clipped = []
         lowest = np.array([-self.max_reverse_speed, -self.max_angular_speed])

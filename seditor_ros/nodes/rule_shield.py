@@ -36,7 +36,7 @@ class RuleShield(CommandShield):
         super().__init__("rule_shield", **node_kwargs)
 
     @classmethod
-    def shield_parameters(cls, layout: contract.ObservationLayout) -> (
+    def shield_parameters(cls, layout: contract.TaskLayout) -> (
         list[common.ParameterSpec]
     ):
         """The shared settings, then every robot's zones as `<robot>.<field>` (as a params
@@ -51,6 +51,10 @@ class RuleShield(CommandShield):
         return specs
 
     def declare_shield(self) -> None:
+        if isinstance(self.layout, contract.ProfileFrameLayout):
+            raise ValueError("robot_profile: the rule shield on a profile's footprint is not "
+                             "built yet; run safety_editor with the profile, or rule_shield "
+                             "with a Safety Gym task")
         robot = self.layout.robot
         values = {spec.name: common.declare(self, spec)
                   for spec in self.shield_parameters(self.layout)}
@@ -59,7 +63,7 @@ class RuleShield(CommandShield):
         shared = {f.name: values[f.name] for f in SHARED_FIELDS}
         self.parameters = RuleShieldParameters(robot=robot, **shared, **own)
 
-    def load_shield(self) -> contract.ObservationLayout:
+    def load_shield(self) -> contract.TaskLayout:
         values = dataclasses.asdict(self.parameters)
         del values["robot"]
         self.shield_layout = contract.editor_layout(self.layout, "cost_groups")

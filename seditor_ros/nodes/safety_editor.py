@@ -19,7 +19,8 @@ from seditor_ros.policy.inference import ShieldPolicy
 
 CHECKPOINT = common.ParameterSpec(
     "checkpoint", "",
-    "UM+SE checkpoint (.safetensors); empty: the shipped models/<task>.safetensors",
+    "UM+SE checkpoint (.safetensors); empty: the shipped models/<task>.safetensors (with "
+    "robot_profile: models/<profile>.safetensors)",
 )
 
 
@@ -32,21 +33,24 @@ class SafetyEditor(CommandShield):
         super().__init__("safety_editor", **node_kwargs)
 
     @classmethod
-    def shield_parameters(cls, layout: contract.ObservationLayout) -> (
+    def shield_parameters(cls, layout: contract.TaskLayout) -> (
         list[common.ParameterSpec]
     ):
         return [CHECKPOINT]
 
-    def load_shield(self) -> contract.ObservationLayout:
-        task = self.get_parameter("task").value
-        path = common.checkpoint_path(self.get_parameter("checkpoint").value, task)
+    def load_shield(self) -> contract.TaskLayout:
+        model = common.model_name(self.layout, self.get_parameter("task").value)
+        path = common.checkpoint_path(self.get_parameter("checkpoint").value, model)
         # Refuses a missing, corrupt or mismatched checkpoint, naming the mismatch.
         self.policy = ShieldPolicy.load(path, layout=self.layout, require_editor=True)
-        self.get_logger().info(
-            f"editing {task} commands with {path} (editor sees {self.policy.editor_inputs}: "
-            f"{', '.join(self.policy.editor_layout.groups)} lidar)"
-        )
-        return self.policy.editor_layout
+        editor_layout = self.policy.editor_layout
+        if isinstance(editor_layout, contract.ProfileFrameLayout):
+            sees = f"{editor_layout.sectors} scan sectors and the odometry twist"
+        else:
+            sees = f"{', '.join(editor_layout.groups)} lidar"
+        self.get_logger().info(f"editing {model} commands with {path} (editor sees "
+                               f"{self.policy.editor_inputs}: {sees})")
+        return editor_layout
 
     def release_shield(self) -> None:
         del self.policy

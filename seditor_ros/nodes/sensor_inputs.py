@@ -19,6 +19,7 @@ Two ways to turn per-topic messages into frames (parameter `sensor_sync`):
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections import OrderedDict
 from collections.abc import Callable
@@ -59,6 +60,9 @@ SENSOR_SYNC = common.ParameterSpec(
 SENSOR_TIMEOUT = common.ParameterSpec(
     "sensor_timeout", 0.25, "Seconds after which a sensor topic counts as stale", minimum=1e-3,
 )
+SCAN_PERIODS_BEFORE_STALE = 2.5
+"""A robot profile's default sensor_timeout, in scan periods: a scan that is late by more
+than one and a half periods is stale (the LDS-01's 5 Hz: 0.5 s)."""
 MAX_INVALID_RAY_SHARE = common.ParameterSpec(
     "max_invalid_ray_share", contract.MAX_INVALID_RAY_SHARE,
     "Share of a scan's rays that may be invalid (NaN, or outside range_min..range_max, 0.0 "
@@ -68,28 +72,31 @@ MAX_INVALID_RAY_SHARE = common.ParameterSpec(
 )
 
 
-def sensor_parameters(layout: contract.ObservationLayout) -> list[common.ParameterSpec]:
+def sensor_parameters(layout: contract.TaskLayout) -> list[common.ParameterSpec]:
     """The sensor parameters every node that assembles observations shares."""
-    trained_rate = 1.0 / layout.robot_spec.control_dt
+    trained_rate = 1.0 / layout.control_dt
+    timeout = SENSOR_TIMEOUT
+    if isinstance(layout, contract.ProfileFrameLayout):
+        scan_period = layout.profile.lidar.scan_period
+        timeout = dataclasses.replace(SENSOR_TIMEOUT, default=max(
+            SENSOR_TIMEOUT.default, SCAN_PERIODS_BEFORE_STALE * scan_period))
     control_rate = common.ParameterSpec(
         "control_rate", 0.0,
         f"latest: Hz at which frames are built; 0: the rate the policy was trained at "
         f"({trained_rate:g} Hz for {layout.robot})",
         minimum=0.0, maximum=1000.0,
     )
-    return [SENSOR_SYNC, SENSOR_TIMEOUT, control_rate, MAX_INVALID_RAY_SHARE]
+    return [SENSOR_SYNC, timeout, control_rate, MAX_INVALID_RAY_SHARE]
 
 
-def declare_sensor_settings(
-    node: Node, layout: contract.ObservationLayout
-) -> SensorSettings:
+def declare_sensor_settings(node: Node, layout: contract.TaskLayout) -> SensorSettings:
     """Declare sensor_parameters(layout) and check them."""
     sync, timeout, control_rate, max_invalid = (
         common.declare(node, spec) for spec in sensor_parameters(layout)
     )
     if sync not in SYNC_MODES:
         raise ValueError(f"sensor_sync must be stamp or latest, got {sync!r}")
-    period = 1.0 / control_rate if control_rate > 0 else layout.robot_spec.control_dt
+    period = 1.0 / control_rate if control_rate > 0 else layout.control_dt
     return SensorSettings(sync, timeout, period, max_invalid)
 
 
@@ -149,7 +156,7 @@ class SensorSetError(ValueError):
 class _SensorBookkeeping:
     """Arrival times per topic, the frame stack, and the contract's frame of merged fields."""
 
-    def __init__(self, layout: contract.ObservationLayout, topic_names: list[str]) -> None:
+    def __init__(self, layout: contract.TaskLayout, topic_names: list[str]) -> None:
         self.layout = layout
         self.topic_names = topic_names
         self._stack = contract.FrameStack(layout.frame_stack)
@@ -163,6 +170,11 @@ class _SensorBookkeeping:
         if refused:
             raise SensorSetError("; ".join(refused))
         merged = {key: value for part in parts.values() for key, value in part.items()}
+        if isinstance(self.layout, contract.ProfileFrameLayout):
+            # One scan's sectors and the odometry twist (conversions.profile_sensor_topics).
+            forward, turn = merged["twist"]
+            return contract.profile_frame(self.layout, merged["sectors"], (forward, turn),
+                                          contract.robot_speeds(self.layout))
         try:
             readings = conversions.readings_from_fields(self.layout.groups, merged)
             return contract.frame_from_readings(self.layout, readings)
@@ -184,7 +196,7 @@ class SensorSetAssembler(_SensorBookkeeping):
     """sensor_sync `stamp`: merges per-topic messages by stamp into complete sets."""
 
     def __init__(
-        self, layout: contract.ObservationLayout, topic_names: list[str], max_pending: int = 8
+        self, layout: contract.TaskLayout, topic_names: list[str], max_pending: int = 8
     ) -> None:
         super().__init__(layout, topic_names)
         self.max_pending = max_pending
@@ -233,7 +245,7 @@ class LatestSensorSampler(_SensorBookkeeping):
     """
 
     def __init__(
-        self, layout: contract.ObservationLayout, topic_names: list[str], timeout: float
+        self, layout: contract.TaskLayout, topic_names: list[str], timeout: float
     ) -> None:
         super().__init__(layout, topic_names)
         self.timeout = timeout
@@ -291,7 +303,7 @@ class SensorInputs:
     def __init__(
         self,
         node: Node,
-        layout: contract.ObservationLayout,
+        layout: contract.TaskLayout,
         settings: SensorSettings,
         on_set: Callable[[SensorSet], None],
         on_invalid: Callable[[str], None],

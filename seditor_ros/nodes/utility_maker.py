@@ -24,7 +24,7 @@ SUMMARY = ("utility_maker: the UM half of a checkpoint proposes a velocity on "
 class UtilityMaker(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__("utility_maker", **node_kwargs)
-        layout = common.declare_task(self)
+        layout = common.declare_task(self, profiles=False)
         path = common.checkpoint_path(
             common.declare(self, CHECKPOINT), self.get_parameter("task").value
         )

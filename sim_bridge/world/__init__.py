@@ -23,9 +23,23 @@ __all__ = [
     "LayoutError",
     "SafetyGymEnv",
     "WorldObject",
+    "make_world",
     "sample_layout",
     "task_spec",
 ]
+
+
+
+def make_world(task: str, render_mode: str | None = None) -> SafetyGymEnv | ClutterEnv:
+    """The world of a Safety Gym task or of a robot-profile task, as its gym id makes it
+    (the profile worlds do not render yet)."""
+    task_id = contract.parse_any_task(task)
+    if isinstance(task_id, contract.ClutterTaskId):
+        if render_mode is not None:
+            raise ValueError(f"{task_id.name}: the robot-profile worlds do not render yet")
+        return ClutterEnv(task_id.name)
+    return SafetyGymEnv(task_id.name, render_mode=render_mode)
+
 
 for _name in contract.TASK_NAMES:
     _gym_id = contract.parse_task(_name).gym_id

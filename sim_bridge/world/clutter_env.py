@@ -35,6 +35,7 @@ from sim_bridge.world.clutter import (
     sample_clutter_layout,
 )
 from sim_bridge.world.scan import ProfileLidar, driver_ranges
+from sim_bridge.world.tasks import WorldObject
 
 PHYSICS_TIMESTEP = 0.005
 """s; the control period is a whole number of these."""
@@ -145,6 +146,27 @@ class ClutterEnv(gym.Env):
         vx, vy, turn = self._data.qvel[:3]
         return float(math.cos(yaw) * vx + math.sin(yaw) * vy), float(turn)
 
+    def robot_pose(self) -> tuple[float, float, float]:
+        """(x, y, yaw) of base_link in the world (odom) frame, as SafetyGymEnv's."""
+        return self.pose()
+
+    def readings(self) -> contract.ProfileReadings:
+        """The raw sensors of the current state, as the ROS bridge publishes them: the scan
+        held since the lidar's last one, and the odometry twist now."""
+        return contract.ProfileReadings(self._scan.copy(), self.twist())
+
+    def objects(self) -> list[WorldObject]:
+        """The obstacles (walls included) and the goal, for RViz markers."""
+        objects = [WorldObject("obstacles", f"obstacle_{index}", obstacle.x, obstacle.y,
+                               obstacle.yaw, "cylinder" if obstacle.kind == "cylinder" else "box",
+                               (obstacle.half_x,) if obstacle.kind == "cylinder"
+                               else (obstacle.half_x, obstacle.half_y), OBSTACLE_HEIGHT)
+                   for index, obstacle in enumerate((*boundary_walls(),
+                                                     *self.start_layout.obstacles))]
+        objects.append(WorldObject("goal", "goal", float(self._goal[0]), float(self._goal[1]),
+                                   0.0, "cylinder", (GOAL_TOLERANCE,), 0.05, is_goal=True))
+        return objects
+
     def goal_distance(self) -> float:
         x, y, _ = self.pose()
         return float(math.hypot(self._goal[0] - x, self._goal[1] - y))
@@ -166,10 +188,10 @@ class ClutterEnv(gym.Env):
 
     def _observation(self) -> np.ndarray:
         lidar = self.profile.lidar
-        ranges, _ = contract.ranges_from_scan(self._scan, lidar.range_min, lidar.range_max)
-        return contract.profile_frame(
-            self.layout, contract.scan_sectors(ranges, self.layout.sectors), self.twist(),
-            self.max_speeds, goal=(self.goal_distance(), self.goal_bearing()))
+        sectors, _ = contract.sectors_from_scan(self.layout, self._scan, lidar.range_min,
+                                                lidar.range_max)
+        return contract.profile_frame(self.layout, sectors, self.twist(), self.max_speeds,
+                                      goal=(self.goal_distance(), self.goal_bearing()))
 
     def _info(self, cost: float, goal_met: bool, new_scan: bool) -> dict[str, Any]:
         return {"cost": cost, "goal_met": goal_met, "goal_distance": self.goal_distance(),
