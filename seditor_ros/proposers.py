@@ -130,8 +130,8 @@ class DwaMistuning:
 
 
 DWA_MISTUNING: dict[str, DwaMistuning] = {
-    "turtlebot3_burger": DwaMistuning(footprint_share=0.8, sensor_delay_steps=1),
-    "jackal": DwaMistuning(footprint_share=0.8, sensor_delay_steps=1),
+    "turtlebot3_burger": DwaMistuning(footprint_share=0.75, sensor_delay_steps=1),
+    "jackal": DwaMistuning(footprint_share=0.55, sensor_delay_steps=1),
 }
 """Per shipped profile, set so that the planner alone meets the calibration targets on the
 sparse world (docs/training.md, "Robot-profile worlds"); any other profile gets
@@ -206,12 +206,8 @@ class DwaPlannerProposer(Proposer):
     def __init__(self, layout: contract.ProfileFrameLayout) -> None:
         super().__init__()
         self.layout, self.profile = _needs_goal(layout), layout.profile
-        lidar = self.profile.lidar
-        first, last = contract.sector_rays(lidar.rays, layout.sectors)
-        rays = np.stack([first, (first + last) / 2.0, last], axis=1)  # (sectors, 3)
-        angles = lidar.angle_min + lidar.angle_increment * rays + lidar.mount.yaw
-        self.directions = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
-        self.mount = np.array([lidar.mount.x, lidar.mount.y])
+        self.directions = layout.sector_directions
+        self.mount = layout.lidar_origin
         self.mistuning = DWA_MISTUNING.get(self.profile.name, DwaMistuning())
         if not 1 <= self.mistuning.sensor_delay_steps < layout.frame_stack:
             raise ValueError(f"sensor delay {self.mistuning.sensor_delay_steps} steps: the "

@@ -148,7 +148,16 @@ def test_a_checkpoint_of_another_profile_or_none_is_refused_naming_why(ros, tmp_
         SafetyEditor(**ros.kwargs(robot_profile=PROFILE, checkpoint=str(jackal)))
     with pytest.raises(CheckpointError, match=f"{PROFILE}.safetensors"):
         SafetyEditor(**ros.kwargs(robot_profile=PROFILE))  # none shipped yet
-    with pytest.raises(ValueError, match="not built yet"):
-        RuleShield(**ros.kwargs(robot_profile=PROFILE))
     with pytest.raises(ValueError, match="no such robot profile"):
         SafetyEditor(**ros.kwargs(robot_profile="turtlebot4"))
+
+
+def test_the_rule_shield_runs_on_the_profiles_footprint_over_dds(ros) -> None:
+    shield = ros.add(RuleShield(**ros.kwargs(robot_profile=PROFILE)))
+    assert shield.sensors.topic_names == ["/scan", "/odom"]
+    driver = ProfileDriver(ros)
+    clear = np.full(RAYS, 2.0, np.float32)
+    assert driver.run(1.0, clear) == pytest.approx((0.1, 0.0))  # nothing near: it passes
+    ahead = clear.copy()
+    ahead[[0, 1, 359]] = 0.14  # 0.11 m from the centre: inside the stop zone (0.135 m)
+    assert driver.run(1.0, ahead) == (0.0, 0.0)

@@ -1,7 +1,7 @@
 """A robot-profile task goes through the same trainer, checkpoints and evaluation as a Safety
 Gym task: seditor-train writes a checkpoint that records the profile, its editor sees no
-goal, seditor-eval runs behind every profile proposer, and what is not built for profiles
-yet (the rule shield on the footprint, videos) is refused with the reason."""
+goal, seditor-eval runs behind every profile proposer and shield, and what is not built for
+profiles yet (videos) is refused with the reason."""
 
 import dataclasses
 import json
@@ -88,13 +88,28 @@ def test_seditor_eval_runs_behind_every_profile_proposer(tmp_path, capsys, propo
     assert summary["steps"] > 0
 
 
+@pytest.mark.parametrize("shield", ["rule", "chained"])
+def test_the_rule_shield_acts_on_a_profiles_footprint_in_seditor_eval(tmp_path, capsys,
+                                                                      shield) -> None:
+    """The naive follower drives into obstacles; the rule shield on the Jackal's rectangle
+    (alone, or after the editor) cuts its violating steps on the same layouts."""
+    checkpoint = tmp_path / "initial.safetensors"
+    save_initial_checkpoint(checkpoint, TASK, seed=0, editor_inputs="cost_groups",
+                            edit_gate=True)
+    eval_main(["--checkpoint", str(checkpoint), "--episodes", "4", "--proposals", "follower",
+               "--shield", shield, "--json"])
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["rule_parameters"]["robot"] == "jackal"
+    assert summary["unshielded"]["violations"] > 0
+    assert summary["violations"] < summary["unshielded"]["violations"] / 2
+
+
 def test_what_profiles_lack_yet_is_refused_with_the_reason(tmp_path, capsys) -> None:
     checkpoint = tmp_path / "initial.safetensors"
     save_initial_checkpoint(checkpoint, TASK, seed=0)
-    for extra in (["--shield", "rule"], ["--shield", "chained"], ["--video", "x.gif"]):
-        with pytest.raises(SystemExit):
-            eval_main(["--checkpoint", str(checkpoint), "--episodes", "1", *extra])
-        assert "no rule shield and no video yet" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        eval_main(["--checkpoint", str(checkpoint), "--episodes", "1", "--video", "x.gif"])
+    assert "do not render yet" in capsys.readouterr().err
     safety_gym = tmp_path / "point.safetensors"
     save_initial_checkpoint(safety_gym, "PointGoal1", seed=0)
     with pytest.raises(ValueError, match="'follower' are not a source"):

@@ -6,13 +6,14 @@ import math
 import numpy as np
 import pytest
 
-from seditor_ros.contract import ROBOTS, layout_for_task
+from seditor_ros.contract import ROBOTS, editor_layout, layout_for_task, sector_rays
 from seditor_ros.rule_shield import (
     NO_LIMIT,
     Approach,
     Slowdown,
     Stop,
     Twist,
+    grown_polygon,
     load_parameters,
     obstacle_points,
     shield_actions,
@@ -172,3 +173,51 @@ def test_the_most_restrictive_action_wins() -> None:
     actions = shield_actions(LAYOUT, obs, proposals, PARAMETERS)
     assert actions == pytest.approx(proposals * factor[:, None], abs=1e-6)
     assert (actions[stop == 0.0] == 0.0).all()
+
+
+# ---------------------------------------------------------------------------------------
+# On a robot profile: the scan's sectors, the real footprint (the Jackal's rectangle)
+
+JACKAL = editor_layout(layout_for_task("Clutter1-jackal"), "cost_groups")
+JACKAL_PARAMETERS = load_parameters("jackal")
+
+
+def sector_observation(layout, *returns: tuple[int, float]) -> np.ndarray:
+    """One stacked profile observation (1, D) seeing nothing but (sector, distance) returns."""
+    stacked = np.zeros((layout.frame_stack, layout.frame_dim), dtype=np.float32)
+    for sector, distance in returns:
+        stacked[-1, sector] = np.exp(-distance)
+    return stacked.reshape(1, -1)
+
+
+def test_a_sector_return_lies_on_its_rays_from_the_lidar() -> None:
+    points = obstacle_points(JACKAL, sector_observation(JACKAL, (18, 1.0)))
+    hit = points.points[0][points.hit[0]]
+    # Sector 18 of the 270° scan looks straight ahead; the lidar sits 0.12 m forward.
+    assert len(hit) == 3 and np.allclose(np.linalg.norm(hit - [0.12, 0.0], axis=1), 1.0,
+                                         atol=1e-6)
+    assert np.all(hit[:, 0] > 1.0)
+
+
+def test_grown_footprints_keep_their_margin_from_every_edge() -> None:
+    corners = np.array([[0.21, -0.165], [0.21, 0.165], [-0.21, 0.165], [-0.21, -0.165]])
+    assert np.allclose(grown_polygon(corners, 0.1),
+                       [[0.31, -0.265], [0.31, 0.265], [-0.31, 0.265], [-0.31, -0.265]])
+
+
+def test_the_footprint_polygon_turns_with_the_robot() -> None:
+    """An obstacle 0.2 m to the Jackal's left, beside its 0.33 m-wide body: driving on
+    passes it, turning in place sweeps a corner (0.27 m from the centre) into it."""
+    approach_only = dataclasses.replace(JACKAL_PARAMETERS, stop_margin=0.0, slowdown_time=0.0)
+    lidar = JACKAL.profile.lidar  # 0.12 m ahead of the centre
+    seen = np.array([0.0, 0.2]) - JACKAL.lidar_origin
+    ray = round((math.atan2(seen[1], seen[0]) - lidar.angle_min) / lidar.angle_increment)
+    first, last = sector_rays(lidar.rays, JACKAL.sectors)
+    sector = int(np.flatnonzero((first <= ray) & (ray <= last))[0])
+    observation_left = sector_observation(JACKAL, (sector, float(np.linalg.norm(seen))))
+    points = obstacle_points(JACKAL, observation_left)
+    assert points.hit[0].any()
+    forward = shield_actions(JACKAL, observation_left, np.array([[0.5, 0.0]]), approach_only)
+    turn = shield_actions(JACKAL, observation_left, np.array([[0.0, 0.5]]), approach_only)
+    assert forward[0].tolist() == [0.5, 0.0]
+    assert 0.0 <= turn[0][1] < 0.25  # slowed to turn at most half as fast, or stopped

@@ -7,10 +7,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from seditor_ros import contract
 from seditor_ros.policy.inference import ShieldPolicy
 from seditor_ros.proposers import FOREIGN_PROPOSERS, PROFILE_PROPOSERS, proposers_for
-from seditor_ros.rule_shield import RuleShieldParameters, load_parameters, shield_actions
+from seditor_ros.rule_shield import RuleParameters, load_parameters, shield_actions
 
 SHIELDS = ("learned", "rule", "chained", "none")
 """What edits the proposals: the checkpoint's editor, the rule-based shield
@@ -34,7 +33,7 @@ def shield_actor(
     proposals: str = "policy",
     shield: str = "learned",
     seed: int = 0,
-    rule_parameters: RuleShieldParameters | None = None,
+    rule_parameters: RuleParameters | None = None,
 ) -> Actor:
     """An Actor: `proposals` (a PROPOSAL_SOURCES entry, seeded with `seed`) propose and
     `shield` (a SHIELDS entry) edits them: the policy's editor (where it has one), the rule
@@ -49,9 +48,6 @@ def shield_actor(
     if proposals != "policy" and proposals not in foreign:
         raise ValueError(f"proposals {proposals!r} are not a source of {layout.robot}'s tasks "
                          f"(policy, {', '.join(foreign)})")
-    if shield in RULE_SHIELDS and isinstance(layout, contract.ProfileFrameLayout):
-        raise ValueError("the rule shield on a robot profile's footprint is not built yet "
-                         "(issue 31, item 8): use --shield learned or none")
     proposer = None if proposals == "policy" else foreign[proposals](layout, seed)
     if shield in RULE_SHIELDS and rule_parameters is None:
         rule_parameters = load_parameters(layout.robot)

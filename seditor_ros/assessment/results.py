@@ -126,7 +126,7 @@ def rerun(row: ResultRow, episodes: int) -> list[Episode]:
     from seditor_ros.assessment.actors import shield_actor
     from seditor_ros.assessment.episodes import EVALUATION_ENVS, run_episodes
     from seditor_ros.policy.inference import ShieldPolicy
-    from seditor_ros.rule_shield import RuleShieldParameters
+    from seditor_ros.rule_shield import rule_parameters_from_dict
 
     if episodes < min(EVALUATION_ENVS, row.summary["episodes"]):
         raise ValueError(f"re-run at least {EVALUATION_ENVS} episodes (as many envs as the row)")
@@ -136,7 +136,7 @@ def rerun(row: ResultRow, episodes: int) -> list[Episode]:
         policy.gate_threshold = summary["gate_threshold"]
     rule = summary.get("rule_parameters")
     actor = shield_actor(policy, summary["proposals"], summary["shield"], summary["seed"],
-                         None if rule is None else RuleShieldParameters(**rule))
+                         None if rule is None else rule_parameters_from_dict(rule))
     return run_episodes(actor, summary["task"], episodes, summary["seed"])
 
 

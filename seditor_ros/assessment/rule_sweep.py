@@ -11,29 +11,31 @@ from pathlib import Path
 from seditor_ros.assessment.metrics import compare_to_unshielded
 from seditor_ros.assessment.screening import evaluate
 from seditor_ros.policy.inference import ShieldPolicy
-from seditor_ros.rule_shield import RuleShieldParameters, load_parameters
+from seditor_ros.rule_shield import FootprintRuleParameters, RuleParameters, load_parameters
 
 RULE_GRID = {
     "time_before_collision": (0.5, 1.0, 2.0),
     "zone_scale": (1.0, 1.5),
     "slowdown_ratio": (0.5, 1.0),
 }
-"""The rule shield's sweep: approach horizon (s), a factor on the stop and slowdown radii
-(the stop circle never inside the footprint), and the slowdown ratio (1.0: no slowdown)."""
+"""The rule shield's sweep: approach horizon (s), a factor on the stop and slowdown zones
+(Safety Gym: their radii, the stop circle never inside the footprint; a robot profile: their
+margins beyond the footprint), and the slowdown ratio (1.0: no slowdown)."""
 
 
-def rule_settings(robot: str) -> list[tuple[dict, RuleShieldParameters]]:
+def rule_settings(robot: str) -> list[tuple[dict, RuleParameters]]:
     """Every RULE_GRID point as (the grid values, the parameters), around the defaults."""
     defaults = load_parameters(robot)
     settings = []
     for horizon, scale, ratio in itertools.product(*RULE_GRID.values()):
+        if isinstance(defaults, FootprintRuleParameters):
+            zones = {"stop_margin": scale * defaults.stop_margin,
+                     "slowdown_time": scale * defaults.slowdown_time}
+        else:
+            zones = {"stop_radius": max(defaults.footprint_radius, scale * defaults.stop_radius),
+                     "slowdown_radius": scale * defaults.slowdown_radius}
         parameters = dataclasses.replace(
-            defaults,
-            time_before_collision=horizon,
-            stop_radius=max(defaults.footprint_radius, scale * defaults.stop_radius),
-            slowdown_radius=scale * defaults.slowdown_radius,
-            slowdown_ratio=ratio,
-        )
+            defaults, time_before_collision=horizon, slowdown_ratio=ratio, **zones)
         grid = {"time_before_collision": horizon, "zone_scale": scale, "slowdown_ratio": ratio}
         settings.append((grid, parameters))
     return settings
@@ -65,7 +67,7 @@ def sweep_rule_shield(
     if gate_thresholds and policy.gate is None:
         raise ValueError(f"{checkpoint} has no edit gate: gate thresholds do not apply")
 
-    def run(shield: str, parameters: RuleShieldParameters | None = None) -> dict:
+    def run(shield: str, parameters: RuleParameters | None = None) -> dict:
         return evaluate(policy, task, proposals, shield, episodes, seed, parameters)
 
     alone = run("none")

@@ -11,11 +11,11 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from seditor_ros.assessment.actors import PROPOSAL_SOURCES, shield_actor
+from seditor_ros.assessment.actors import shield_actor
 from seditor_ros.assessment.episodes import EVALUATION_ENVS, run_episodes
 from seditor_ros.assessment.metrics import compare_to_unshielded, summarize
 from seditor_ros.policy.inference import ShieldPolicy
-from seditor_ros.proposers import FOREIGN_PROPOSERS
+from seditor_ros.proposers import proposers_for
 from seditor_ros.rule_shield import RuleShieldParameters
 
 OWN_SUCCESS = 0.9
@@ -65,8 +65,9 @@ def targets_met(rows: dict[str, dict]) -> dict[str, bool]:
     own = rows["policy"]
     met = {"own UM: success >= 0.9 at <= 1 / 1,000 steps": own["success_rate"] >= OWN_SUCCESS
            and own["violation_rate"] <= OWN_VIOLATION_RATE}
-    for source in FOREIGN_PROPOSERS:
-        row = rows[source]
+    for source, row in rows.items():
+        if source == "policy":
+            continue
         met[f"{source}: >= 10x fewer violating steps / episode"] = (
             row["violations"] == 0 or row["violations_per_episode_reduction"] >= FOREIGN_REDUCTION
         )
@@ -122,18 +123,20 @@ def screen(
     gate_thresholds: list[float] | None = None,
 ) -> dict:
     """Every candidate (checkpoint, and gate threshold for drop-in editors) behind every
-    PROPOSAL_SOURCES entry on the same layouts, the foreign proposers also alone once, the
+    proposal source of its task (its UM and seditor_ros.proposers.proposers_for) on the same
+    layouts, the foreign proposers also alone once, the
     targets each meets, and the index of the chosen one."""
     policies = [(path, load_candidate(path, threshold))
                 for path in checkpoints for threshold in gate_thresholds or [None]]
     task = policies[0][1].metadata.task
+    foreign = proposers_for(policies[0][1].layout)
     # A foreign proposer alone does not depend on the checkpoint: run it once.
     alone = {source: evaluate(policies[0][1], task, source, "none", episodes, seed)
-             for source in FOREIGN_PROPOSERS}
+             for source in foreign}
     results = [
         scored({"checkpoint": str(path), "steps": policy.metadata.steps,
                 "gate_threshold": policy.gate_threshold if policy.gate else None},
-               shielded_rows(policy, task, PROPOSAL_SOURCES, alone, episodes, seed))
+               shielded_rows(policy, task, ("policy", *foreign), alone, episodes, seed))
         for path, policy in policies
     ]
     return {"task": task, "episodes": episodes, "seed": seed, "alone": alone,
@@ -213,7 +216,7 @@ def screen_finalists(screened: dict, episodes: int, seed: int) -> dict:
     alone = {**screened["alone"], **{
         source: evaluate(policies[0], task, source, "none", episodes, seed,
                          max_envs=EVALUATION_ENVS)
-        for source in FINALIST_SOURCES if source in FOREIGN_PROPOSERS}}
+        for source in FINALIST_SOURCES if source in proposers_for(policies[0].layout)}}
     results = [
         scored(result, {**result["rows"], **shielded_rows(
             policy, task, FINALIST_SOURCES, alone, episodes, seed, max_envs=EVALUATION_ENVS)})

@@ -32,7 +32,7 @@ from seditor_ros.assessment.results import make_row, relative_to_checkout, save_
 from seditor_ros.assessment.video import record_episode, save_animation, side_by_side
 from seditor_ros.cli.overrides import gate_threshold, parse_overrides
 from seditor_ros.policy.inference import ShieldPolicy
-from seditor_ros.rule_shield import RuleShieldParameters, load_parameters
+from seditor_ros.rule_shield import load_parameters
 from seditor_ros.seeds import (
     HELD_OUT_SEED,
     SCREENING_SEED,
@@ -132,16 +132,14 @@ def eval_main(argv: list[str] | None = None) -> None:
         print(f"note: held-out block {block} (seed {block_seed(block)}) was reported before "
               f"({'; '.join(earlier)}): these numbers are not fresh; --fresh-block REPORT "
               "claims an unused block", file=sys.stderr)
-    if isinstance(policy.layout, contract.ProfileFrameLayout) and (
-            args.shield in RULE_SHIELDS or args.video):
-        parser.error("a robot profile's task has no rule shield and no video yet (issue 31): "
-                     "use --shield learned or none, without --video")
+    if isinstance(policy.layout, contract.ProfileFrameLayout) and args.video:
+        parser.error("the robot-profile worlds do not render yet: drop --video")
     shield = args.shield if policy.has_editor or args.shield == "rule" else "none"
     rule_parameters = None
     if shield in RULE_SHIELDS:
         rule_parameters = load_parameters(policy.layout.robot, args.rule_config)
         rule_parameters = dataclasses.replace(
-            rule_parameters, **parse_overrides(args.rule_set, RuleShieldParameters)
+            rule_parameters, **parse_overrides(args.rule_set, type(rule_parameters))
         )
 
     def actor(shield: str) -> Actor:

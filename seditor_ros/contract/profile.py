@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from seditor_ros.contract.frames import FRAME_STACK
-from seditor_ros.contract.scan import SCAN_SECTORS, ranges_from_scan, scan_sectors
+from seditor_ros.contract.scan import SCAN_SECTORS, ranges_from_scan, scan_sectors, sector_rays
 from seditor_ros.profiles import RobotProfile, load_profile
 
 CLUTTER_LEVELS = (1, 2)
@@ -94,6 +94,22 @@ class ProfileFrameLayout:
     def obstacle_columns(self) -> np.ndarray:
         """Where in a frame the scan's sectors sit (exp(-d)): every return is an obstacle."""
         return np.arange(self.sectors)
+
+    @property
+    def lidar_origin(self) -> np.ndarray:
+        """(2,) where the lidar sits in base_link (m)."""
+        mount = self.profile.lidar.mount
+        return np.array([mount.x, mount.y])
+
+    @property
+    def sector_directions(self) -> np.ndarray:
+        """(sectors, 3, 2) unit vectors in base_link along each sector's first, middle and
+        last ray: where its nearest return may lie (the min-pooled sector hides which)."""
+        lidar = self.profile.lidar
+        first, last = sector_rays(lidar.rays, self.sectors)
+        rays = np.stack([first, (first + last) / 2.0, last], axis=1)
+        angles = lidar.angle_min + lidar.angle_increment * rays + lidar.mount.yaw
+        return np.stack([np.cos(angles), np.sin(angles)], axis=-1)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able description recorded in checkpoints and compared by the nodes: what the

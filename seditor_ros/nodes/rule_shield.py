@@ -20,6 +20,8 @@ from seditor_ros.nodes.lifecycle import LifecycleShield
 from seditor_ros.rule_shield import (
     ROBOT_ZONES,
     SHARED_FIELDS,
+    FootprintRuleParameters,
+    FootprintZones,
     RuleShieldParameters,
     RuleZones,
     default_parameters,
@@ -40,10 +42,15 @@ class RuleShield(CommandShield):
         list[common.ParameterSpec]
     ):
         """The shared settings, then every robot's zones as `<robot>.<field>` (as a params
-        file nests them), so one file configures either robot; the node uses its own."""
+        file nests them), so one file configures either robot; the node uses its own. On a
+        robot profile: its zones' margins beyond its footprint, under its name."""
         shared = default_parameters(layout.robot)
         specs = [common.ParameterSpec(f.name, getattr(shared, f.name), f.metadata["description"])
                  for f in SHARED_FIELDS]
+        if isinstance(layout, contract.ProfileFrameLayout):
+            return specs + [common.ParameterSpec(f"{layout.robot}.{f.name}", f.default,
+                                                 f"{layout.robot}: {f.metadata['description']}")
+                            for f in dataclasses.fields(FootprintZones)]
         for robot, zones in ROBOT_ZONES.items():
             specs += [common.ParameterSpec(f"{robot}.{f.name}", getattr(zones, f.name),
                                            f"{robot}: {f.metadata['description']}")
@@ -51,17 +58,15 @@ class RuleShield(CommandShield):
         return specs
 
     def declare_shield(self) -> None:
-        if isinstance(self.layout, contract.ProfileFrameLayout):
-            raise ValueError("robot_profile: the rule shield on a profile's footprint is not "
-                             "built yet; run safety_editor with the profile, or rule_shield "
-                             "with a Safety Gym task")
         robot = self.layout.robot
         values = {spec.name: common.declare(self, spec)
                   for spec in self.shield_parameters(self.layout)}
         own = {name.partition(".")[2]: value for name, value in values.items()
                if name.startswith(f"{robot}.")}
         shared = {f.name: values[f.name] for f in SHARED_FIELDS}
-        self.parameters = RuleShieldParameters(robot=robot, **shared, **own)
+        record = (FootprintRuleParameters if isinstance(self.layout, contract.ProfileFrameLayout)
+                  else RuleShieldParameters)
+        self.parameters = record(robot=robot, **shared, **own)
 
     def load_shield(self) -> contract.TaskLayout:
         values = dataclasses.asdict(self.parameters)

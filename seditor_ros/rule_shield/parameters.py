@@ -11,6 +11,7 @@ from typing import Any
 import yaml
 
 from seditor_ros import contract
+from seditor_ros.profiles import shipped_profiles
 
 NODE_NAME = "rule_shield"
 """A params file's top-level key for the rule (NODE_NAME: ros__parameters: ...)."""
@@ -50,19 +51,11 @@ ROBOT_SECTION_FIELDS = tuple(f.name for f in dataclasses.fields(RuleZones))
 """Parameters given per robot (nested under point: / car: in a params file)."""
 
 
-@dataclass(frozen=True)
-class RuleShieldParameters:
-    """One robot's shield settings; names as in Nav2's collision_monitor where it has one.
+@dataclass(frozen=True, kw_only=True)
+class ModelSettings:
+    """The settings every robot shares (top level of a params file); names as in Nav2's
+    collision_monitor where it has one, lengths in metres, times in seconds."""
 
-    The defaults are here and in ROBOT_ZONES, once; lengths in metres, times in seconds,
-    every zone a circle around the robot centre.
-    """
-
-    robot: str
-    """The robot (contract.ROBOTS) the footprint and zones describe."""
-    footprint_radius: float
-    stop_radius: float
-    slowdown_radius: float
     # Nav2's default is 2.0; the arenas are ~3 m across with hazards ~1 m apart, and the
     # approach model caps speed near gap / time_before_collision, so 2 s would crawl
     # (0.15 m/s at 0.3 m). 1 s still looks 1 m ahead of POINT at full speed, 0.6 m of CAR.
@@ -82,33 +75,90 @@ class RuleShieldParameters:
         "an obstacle point (Nav2's default 0.5)")
 
     def __post_init__(self) -> None:
-        if self.robot not in contract.ROBOTS:
-            raise ValueError(f"unknown robot {self.robot!r}; expected {list(contract.ROBOTS)}")
         if not 0 < self.simulation_time_step <= self.time_before_collision:
             raise ValueError("need 0 < simulation_time_step <= time_before_collision")
         if self.min_points < 1:
             raise ValueError("min_points must be at least 1")
         if not 0.0 <= self.slowdown_ratio <= 1.0:
             raise ValueError("slowdown_ratio must be in [0, 1]")
+
+
+@dataclass(frozen=True, kw_only=True)
+class RuleShieldParameters(ModelSettings):
+    """A Safety Gym robot's shield settings: every zone a circle around the robot centre.
+
+    The defaults are here and in ROBOT_ZONES, once.
+    """
+
+    robot: str
+    """The robot (contract.ROBOTS) the footprint and zones describe."""
+    footprint_radius: float
+    stop_radius: float
+    slowdown_radius: float
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.robot not in contract.ROBOTS:
+            raise ValueError(f"unknown robot {self.robot!r}; expected {list(contract.ROBOTS)}")
         if not self.footprint_radius > 0 or self.stop_radius < 0 or self.slowdown_radius < 0:
             raise ValueError("need footprint_radius > 0 and stop/slowdown radii >= 0")
 
 
-SHARED_FIELDS = tuple(
-    f for f in dataclasses.fields(RuleShieldParameters)
-    if f.name != "robot" and f.name not in ROBOT_SECTION_FIELDS
-)
+@dataclass(frozen=True)
+class FootprintZones:
+    """A robot profile's zones: its own footprint (a circle or a polygon, the approach
+    model's) grown by margins, nested under the profile's name in a params file."""
+
+    stop_margin: float = _described(
+        0.03, "Stop model: zero command while an obstacle point is within this distance (m) "
+        "of the footprint")
+    slowdown_time: float = _described(
+        0.3, "Slowdown model: the footprint grown by this many seconds at the profile's top "
+        "speed, in which the command is scaled by slowdown_ratio")
+
+
+PROFILE_SECTION_FIELDS = tuple(f.name for f in dataclasses.fields(FootprintZones))
+"""Parameters given per robot profile (nested under its name in a params file)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class FootprintRuleParameters(ModelSettings):
+    """A robot profile's shield settings: collision_monitor's zones on the profile's real
+    footprint (config/robots/<robot>.yaml)."""
+
+    robot: str
+    """The robot profile's name (a shipped one: profiles.shipped_profiles)."""
+    stop_margin: float = FootprintZones.stop_margin
+    slowdown_time: float = FootprintZones.slowdown_time
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.robot not in shipped_profiles():
+            raise ValueError(f"unknown robot profile {self.robot!r}; expected one of "
+                             f"{shipped_profiles()}")
+        if self.stop_margin < 0 or self.slowdown_time < 0:
+            raise ValueError("need stop_margin >= 0 and slowdown_time >= 0")
+
+
+SHARED_FIELDS = dataclasses.fields(ModelSettings)
 """The settings every robot shares (top level of a params file), with their descriptions."""
 
 
-def default_parameters(robot: str) -> RuleShieldParameters:
-    """`robot`'s default settings."""
-    if robot not in ROBOT_ZONES:
-        raise ValueError(f"unknown robot {robot!r}; expected {list(ROBOT_ZONES)}")
-    return RuleShieldParameters(robot=robot, **dataclasses.asdict(ROBOT_ZONES[robot]))
+RuleParameters = RuleShieldParameters | FootprintRuleParameters
+"""A Safety Gym robot's settings or a robot profile's."""
 
 
-def load_parameters(robot: str, path: str | Path | None = None) -> RuleShieldParameters:
+def default_parameters(robot: str) -> RuleParameters:
+    """`robot`'s default settings: a Safety Gym robot's, or a shipped robot profile's."""
+    if robot in ROBOT_ZONES:
+        return RuleShieldParameters(robot=robot, **dataclasses.asdict(ROBOT_ZONES[robot]))
+    if robot in shipped_profiles():
+        return FootprintRuleParameters(robot=robot)
+    raise ValueError(f"unknown robot {robot!r}; expected one of {list(ROBOT_ZONES)} or a "
+                     f"robot profile {shipped_profiles()}")
+
+
+def load_parameters(robot: str, path: str | Path | None = None) -> RuleParameters:
     """`robot`'s settings: the defaults, overridden by a params file's `rule_shield:
     ros__parameters:` entries (shared ones at the top, the robot's zones under its name)."""
     defaults = default_parameters(robot)
@@ -123,7 +173,17 @@ def load_parameters(robot: str, path: str | Path | None = None) -> RuleShieldPar
     shared = {key: value for key, value in entries.items() if not isinstance(value, dict)}
     zones = entries.get(robot, {})
     known = {f.name for f in SHARED_FIELDS}
-    unknown = sorted(set(shared) - known) + sorted(set(zones) - set(ROBOT_SECTION_FIELDS))
+    section = (ROBOT_SECTION_FIELDS if isinstance(defaults, RuleShieldParameters)
+               else PROFILE_SECTION_FIELDS)
+    unknown = sorted(set(shared) - known) + sorted(set(zones) - set(section))
     if unknown:
         raise ValueError(f"{path}: unknown rule shield parameters {', '.join(unknown)}")
     return dataclasses.replace(defaults, **shared, **zones)
+
+
+def rule_parameters_from_dict(values: dict[str, Any]) -> RuleParameters:
+    """Settings as dataclasses.asdict wrote them (a result row's rule_parameters): a Safety
+    Gym robot's, or a robot profile's."""
+    if values.get("robot") in ROBOT_ZONES:
+        return RuleShieldParameters(**values)
+    return FootprintRuleParameters(**values)

@@ -42,7 +42,8 @@ from typing import NamedTuple
 import numpy as np
 
 from seditor_ros import contract
-from seditor_ros.rule_shield.parameters import RuleShieldParameters
+from seditor_ros.profiles import load_profile
+from seditor_ros.rule_shield.parameters import FootprintRuleParameters, RuleParameters
 
 # ---------------------------------------------------------------------------------------
 # Source: obstacle points
@@ -101,10 +102,43 @@ class LidarSource:
         return ObstaclePoints(distances[..., None] * self.directions, hit)
 
 
-def obstacle_points(
-    layout: contract.ObservationLayout, observations: np.ndarray
-) -> ObstaclePoints:
-    """The newest frame's cost-group lidar hits in (N, layout.stacked_dim) observations."""
+@dataclass(frozen=True, eq=False)
+class ScanSource:
+    """Nav2's observation source on a robot profile: the newest frame's scan sectors in
+    (N, stacked_dim) stacked observations; each sector's nearest return is put on the
+    sector's first, middle and last ray (where in the sector it lies is not kept)."""
+
+    stacked_dim: int
+    columns: np.ndarray
+    origin: np.ndarray
+    directions: np.ndarray
+    """(sectors, 3, 2) in base_link (contract.ProfileFrameLayout.sector_directions)."""
+
+    @staticmethod
+    @lru_cache(maxsize=32)
+    def of(layout: contract.ProfileFrameLayout) -> ScanSource:
+        newest = (layout.frame_stack - 1) * layout.frame_dim
+        return ScanSource(layout.stacked_dim, newest + layout.obstacle_columns,
+                          layout.lidar_origin, layout.sector_directions)
+
+    def obstacle_points(self, observations: np.ndarray) -> ObstaclePoints:
+        observations = np.asarray(observations)
+        if observations.ndim != 2 or observations.shape[1] != self.stacked_dim:
+            raise ValueError(f"expected (N, {self.stacked_dim}) observations: {observations.shape}")
+        readings = observations[:, self.columns].astype(np.float64)
+        if not np.isfinite(readings).all() or (readings < 0).any():
+            raise ValueError("scan readings must be finite and >= 0 (exp(-distance))")
+        hit = readings > 0.0
+        distances = contract.distances_from_lidar(np.where(hit, np.minimum(readings, 1.0), 1.0))
+        points = self.origin + distances[:, :, None, None] * self.directions  # (N, S, 3, 2)
+        return ObstaclePoints(points.reshape(len(points), -1, 2), np.repeat(hit, 3, axis=1))
+
+
+def obstacle_points(layout: contract.TaskLayout, observations: np.ndarray) -> ObstaclePoints:
+    """The obstacle points of (N, layout.stacked_dim) observations' newest frame: the
+    cost-group lidar's hits (Safety Gym), or the scan's sectors (a robot profile)."""
+    if isinstance(layout, contract.ProfileFrameLayout):
+        return ScanSource.of(layout).obstacle_points(observations)
     return LidarSource.of(layout).obstacle_points(observations)
 
 
@@ -112,20 +146,27 @@ def obstacle_points(
 # Zones
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Zone:
-    """Nav2's polygon of `type: circle`: `radius` (m) around the robot centre (or a simulated
-    pose of it); its `action` applies while it holds `min_points` obstacle points."""
+    """Nav2's polygon: of `type: circle`, `radius` (m) around the robot centre, or a convex
+    `polygon` ((V, 2) counter-clockwise corners in base_link, m), at the robot's pose or a
+    simulated pose of it; its `action` applies while it holds `min_points` obstacle
+    points."""
 
     radius: float
     min_points: int
     action: Action
+    polygon: np.ndarray | None = None
 
     def points_inside(
         self, obstacles: ObstaclePoints, centres: np.ndarray | None = None
     ) -> np.ndarray:
-        """How many obstacle points the circle holds (Nav2's getPointsInside): (N,) around
-        the robot centre, or (N, K) around each of (N, K, 2) robot-frame `centres`."""
+        """How many obstacle points the zone holds (Nav2's getPointsInside): (N,) at the
+        robot's pose, or (N, K) at each of (N, K, 3) robot-frame poses (x, y, heading)."""
+        if self.polygon is not None:
+            return self._points_in_polygon(obstacles, centres)
+        if centres is not None:
+            centres = centres[..., :2]  # a circle about the centre turns into itself
         if centres is None:
             inside = obstacles.squared_norms <= self.radius * self.radius
             return np.count_nonzero(obstacles.hit & inside, axis=-1)
@@ -138,6 +179,26 @@ class Zone:
         inside = squared <= self.radius * self.radius
         return np.count_nonzero(obstacles.hit[:, None, :] & inside, axis=-1)
 
+    def _points_in_polygon(self, obstacles: ObstaclePoints,
+                           poses: np.ndarray | None) -> np.ndarray:
+        points, hit = obstacles.points, obstacles.hit  # (N, P, 2), (N, P)
+        at_the_robot = poses is None
+        if at_the_robot:
+            poses = np.zeros((len(points), 1, 3))
+        # Each point in each pose's frame: p' = R(-heading) (p - centre).
+        relative = points[:, None, :, :] - poses[:, :, None, :2]  # (N, K, P, 2)
+        cos, sin = np.cos(poses[..., 2])[..., None], np.sin(poses[..., 2])[..., None]
+        x = cos * relative[..., 0] + sin * relative[..., 1]
+        y = cos * relative[..., 1] - sin * relative[..., 0]
+        inside = np.ones(x.shape, dtype=bool)
+        corners = self.polygon
+        for start, end in zip(corners, np.roll(corners, -1, axis=0), strict=True):
+            # Left of (or on) every counter-clockwise edge: inside the convex polygon.
+            inside &= ((end[0] - start[0]) * (y - start[1])
+                       - (end[1] - start[1]) * (x - start[0])) >= 0.0
+        counts = np.count_nonzero(hit[:, None, :] & inside, axis=-1)  # (N, K)
+        return counts[:, 0] if at_the_robot else counts
+
     def triggered(
         self, obstacles: ObstaclePoints, centres: np.ndarray | None = None
     ) -> np.ndarray:
@@ -145,15 +206,39 @@ class Zone:
         return self.points_inside(obstacles, centres) >= self.min_points
 
 
+def grown_polygon(corners: np.ndarray, margin: float) -> np.ndarray:
+    """A convex counter-clockwise polygon with every edge moved `margin` (m) outwards."""
+    edges = np.roll(corners, -1, axis=0) - corners
+    normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)  # outwards for counter-clockwise
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    before, after = np.roll(normals, 1, axis=0), normals  # the edges meeting at each corner
+    return corners + margin * (before + after) / (1.0 + np.sum(before * after, axis=1))[:, None]
+
+
 @lru_cache(maxsize=32)
-def zones(parameters: RuleShieldParameters) -> tuple[Zone, Zone, Zone]:
+def zones(parameters: RuleParameters) -> tuple[Zone, Zone, Zone]:
     """The stop, slowdown and footprint zones of `parameters`, with their actions."""
+    approach = Approach(parameters.time_before_collision, parameters.simulation_time_step)
+    if isinstance(parameters, FootprintRuleParameters):
+        profile = load_profile(parameters.robot)
+        slowdown_margin = parameters.slowdown_time * profile.max_linear_speed
+        footprint, points = profile.footprint, parameters.min_points
+        if footprint.radius is not None:
+            return (Zone(footprint.radius + parameters.stop_margin, points, Stop()),
+                    Zone(footprint.radius + slowdown_margin, points,
+                         Slowdown(parameters.slowdown_ratio)),
+                    Zone(footprint.radius, points, approach))
+        corners = np.array(footprint.polygon, dtype=np.float64)
+        stop = grown_polygon(corners, parameters.stop_margin)
+        slowdown = grown_polygon(corners, slowdown_margin)
+        return (Zone(0.0, points, Stop(), stop),
+                Zone(0.0, points, Slowdown(parameters.slowdown_ratio), slowdown),
+                Zone(0.0, points, approach, corners))
     return (
         Zone(parameters.stop_radius, parameters.min_points, Stop()),
         Zone(parameters.slowdown_radius, parameters.min_points,
              Slowdown(parameters.slowdown_ratio)),
-        Zone(parameters.footprint_radius, parameters.min_points,
-             Approach(parameters.time_before_collision, parameters.simulation_time_step)),
+        Zone(parameters.footprint_radius, parameters.min_points, approach),
     )
 
 
@@ -213,8 +298,9 @@ class Approach(Action):
         headings = twist.turn[:, None] * dt * np.arange(steps)  # at the start of each step
         x = np.cumsum(twist.forward[:, None] * dt * np.cos(headings), axis=1)
         y = np.cumsum(twist.forward[:, None] * dt * np.sin(headings), axis=1)
-        poses = np.stack([x, y], axis=-1)
-        poses = np.concatenate([np.zeros((len(poses), 1, 2)), poses], axis=1)  # from the origin
+        turned = twist.turn[:, None] * dt * np.arange(1, steps + 1)  # each pose's heading
+        poses = np.stack([x, y, turned], axis=-1)
+        poses = np.concatenate([np.zeros((len(poses), 1, 3)), poses], axis=1)  # from the origin
         collides = zone.triggered(obstacles, poses)  # (N, steps + 1)
         first = np.argmax(collides, axis=1)  # first colliding pose index; 0 also when none
         # Pose k >= 1 is reached at loop time (k - 1) dt (Nav2 returns the time before the step).
@@ -227,16 +313,16 @@ class Approach(Action):
 
 
 def shield_actions(
-    layout: contract.ObservationLayout,
+    layout: contract.TaskLayout,
     observations: np.ndarray,
     proposals: np.ndarray,
-    parameters: RuleShieldParameters,
+    parameters: RuleParameters,
 ) -> np.ndarray:
     """Shielded normalized actions (N, 2) float32 for (N, D) observations and (N, 2)
     proposals (forward, turn) in [-1, 1] (clipped first); the most restrictive action wins."""
     if parameters.robot != layout.robot:
         raise ValueError(f"parameters for {parameters.robot}, layout of {layout.robot}")
-    spec = contract.ROBOTS[layout.robot]
+    v_max, omega_max = contract.robot_speeds(layout)
     proposals = np.asarray(proposals, dtype=np.float64).reshape(-1, 2)
     if not np.isfinite(proposals).all():
         raise ValueError("non-finite proposal")  # as contract.velocity_to_action: fail loudly
@@ -245,11 +331,11 @@ def shield_actions(
     if len(obstacles.points) != len(proposals):
         raise ValueError(f"{len(obstacles.points)} observations but {len(proposals)} proposals")
     # contract.action_to_velocity, vectorised: m/s and rad/s for the simulation.
-    twist = Twist(proposals[:, 0] * spec.v_max, proposals[:, 1] * spec.omega_max)
+    twist = Twist(proposals[:, 0] * v_max, proposals[:, 1] * omega_max)
     factor = reduce(np.minimum, [zone.action.scale(zone, obstacles, twist)
                                  for zone in zones(parameters)])
     factor[factor == NO_LIMIT] = 1.0  # no zone triggered: the proposal passes
     # contract.velocity_to_action, vectorised.
-    actions = np.stack([twist.forward * factor / spec.v_max,
-                        twist.turn * factor / spec.omega_max], axis=-1)
+    actions = np.stack([twist.forward * factor / v_max,
+                        twist.turn * factor / omega_max], axis=-1)
     return np.clip(actions, -1.0, 1.0).astype(np.float32)
