@@ -21,7 +21,7 @@ from geometry_msgs.msg import Twist, TwistStamped, Vector3
 from rcl_interfaces.msg import Log
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
-from test_nodes_support import RosHarness
+from test_nodes_support import RosHarness, random_checkpoint
 
 from seditor_ros import contract
 from seditor_ros.nodes import common, conversions
@@ -243,6 +243,7 @@ def _console_script(name: str):
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 SHIELDS = ("safety_editor", "rule_shield")
+PROPOSERS = ("utility_maker", "goal_planner")
 EDIT_WITHIN = 3.0
 """s from a shield's first cmd_vel message (its first fail-safe zero, sent as it
 activates) to its first edit: a non-zero command, or the first /diagnostics that counts
@@ -265,19 +266,33 @@ def documented_commands() -> dict[str, list[list[str]]]:
 
 def test_the_readme_documents_both_params_files_for_both_shields() -> None:
     groups = documented_commands()
-    assert set(groups) == {"config/params/simulation.yaml", "config/params/nav2.yaml"}
+    assert set(groups) == {"config/params/simulation.yaml", "config/params/nav2.yaml",
+                           "config/params/nav2_turtlebot3.yaml"}
     for commands in groups.values():
         assert {command[0] for command in commands} >= {*SHIELDS, "sim_bridge"}
 
 
+def with_a_trained_checkpoint(command: list[str], checkpoint: Path) -> list[str]:
+    """The command with the checkpoint a user trains first (`checkpoint:=runs/...`) replaced
+    by one in the real format (the robot profile's lines: no profile editor is shipped)."""
+    return [f"checkpoint:={checkpoint}" if argument.startswith("checkpoint:=runs/")
+            else argument for argument in command]
+
+
 @pytest.mark.parametrize("params_file", sorted(documented_commands()))
-def test_the_documented_ros2_run_lines_edit_within_seconds(ros, params_file: str) -> None:
+def test_the_documented_ros2_run_lines_edit_within_seconds(ros, tmp_path,
+                                                           params_file: str) -> None:
     """Each docs/using.md line started as `ros2 run` starts it (the console script, the same
     arguments, from the repository root): the world and the proposer, then each shield in
     turn; cmd_vel carries edits within EDIT_WITHIN of the shield's first command, and the
-    shield logs nothing above INFO."""
-    commands = documented_commands()[params_file]
+    shield logs nothing above INFO. Where the lines name no proposer (a robot profile's:
+    Nav2 proposes), the test proposes as Nav2's velocity_smoother would."""
     shared = yaml.safe_load((REPOSITORY / params_file).read_text())["/**"]["ros__parameters"]
+    profile = shared.get("robot_profile")
+    checkpoint = (random_checkpoint(tmp_path, task=f"Clutter1-{profile}") if profile
+                  else None)
+    commands = [with_a_trained_checkpoint(command, checkpoint)
+                for command in documented_commands()[params_file]]
     stamped = shared.get("stamped", False) or shared.get("enable_stamped_cmd_vel", False)
     commands_at: list[float] = []  # arrival of each cmd_vel message
     edits_at: list[float] = []  # arrival of each non-zero command or status counting edits
@@ -304,9 +319,15 @@ def test_the_documented_ros2_run_lines_edit_within_seconds(ros, params_file: str
             running.enter_context(_started(command))
         # The world and the proposer up first (torch and a checkpoint take seconds to load):
         # the bound is on the shield, not on how fast the proposer starts.
-        proposal_topic = next((argument.partition(":=")[2] for command in others
+        proposal_topic = next((argument.partition(":=")[2] for command in commands
                                for argument in command if argument.startswith(
                                    "cmd_vel_proposal:=")), "cmd_vel_proposal")
+        if not any(command[0] in PROPOSERS for command in others):
+            proposals = helper.create_publisher(TwistStamped if stamped else Twist,
+                                                proposal_topic, 10)
+            forward = TwistStamped() if stamped else Twist()
+            (forward.twist if stamped else forward).linear.x = 0.1
+            helper.create_timer(0.05, lambda: proposals.publish(forward))
         assert ros.spin_until(lambda: helper.count_publishers(proposal_topic) > 0
                               and helper.count_publishers("/clock") > 0, 60.0)
         for shield in [command for command in commands if command[0] in SHIELDS]:
