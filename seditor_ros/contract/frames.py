@@ -3,6 +3,8 @@ editor may see."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 FRAME_STACK = 4
@@ -50,3 +52,10 @@ class FrameStack:
     @property
     def ready(self) -> bool:
         return self._frames is not None
+
+
+def mismatches(expected: dict[str, Any], recorded: dict[str, Any]) -> list[str]:
+    """Human-readable differences between a layout's dict and a recorded one ([] if equal),
+    key by key: what the nodes and tools say when they refuse a checkpoint."""
+    return [f"{key}: checkpoint has {recorded.get(key)!r}, expected {value!r}"
+            for key, value in expected.items() if recorded.get(key) != value]

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from seditor_ros.contract.frames import FRAME_STACK
+from seditor_ros.contract.frames import FRAME_STACK, mismatches
 from seditor_ros.contract.scan import SCAN_SECTORS, ranges_from_scan, scan_sectors, sector_rays
 from seditor_ros.profiles import RobotProfile, load_profile
 
@@ -135,11 +135,7 @@ class ProfileFrameLayout:
 
     def mismatches(self, recorded: dict[str, Any]) -> list[str]:
         """Human-readable differences between this layout and a recorded one ([] if equal)."""
-        return [
-            f"{key}: checkpoint has {recorded.get(key)!r}, expected {value!r}"
-            for key, value in self.to_dict().items()
-            if recorded.get(key) != value
-        ]
+        return mismatches(self.to_dict(), recorded)
 
 
 def profile_layout(task: ClutterTaskId, goal: bool = True) -> ProfileFrameLayout:

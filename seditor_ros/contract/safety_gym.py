@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from seditor_ros.contract.frames import FRAME_STACK
+from seditor_ros.contract.frames import FRAME_STACK, mismatches
 
 RAYS_PER_GROUP = 64
 """Natural lidar: rays per object group, at angles 2*pi*i/64 counter-clockwise from +x."""
@@ -172,12 +172,7 @@ class ObservationLayout:
 
     def mismatches(self, recorded: dict[str, Any]) -> list[str]:
         """Human-readable differences between this layout and a recorded one ([] if equal)."""
-        expected = self.to_dict()
-        return [
-            f"{key}: checkpoint has {recorded.get(key)!r}, expected {value!r}"
-            for key, value in expected.items()
-            if recorded.get(key) != value
-        ]
+        return mismatches(self.to_dict(), recorded)
 
 
 def cost_groups(layout: ObservationLayout) -> tuple[str, ...]:

@@ -90,16 +90,22 @@ class LidarSource:
 
     def obstacle_points(self, observations: np.ndarray) -> ObstaclePoints:
         """The hits as points; non-finite or negative readings are errors."""
-        observations = np.asarray(observations)
-        if observations.ndim != 2 or observations.shape[1] != self.stacked_dim:
-            raise ValueError(f"expected (N, {self.stacked_dim}) observations: {observations.shape}")
-        readings = observations[:, self.columns].astype(np.float64)
-        if not np.isfinite(readings).all() or (readings < 0).any():
-            raise ValueError("lidar readings must be finite and >= 0 (exp(-distance))")
-        hit = readings > 0.0
-        # exp(-d) <= 1; a reading of 1 is distance 0. Misses get distance 0, masked by `hit`.
-        distances = contract.distances_from_lidar(np.where(hit, np.minimum(readings, 1.0), 1.0))
+        distances, hit = _distances(observations, self.stacked_dim, self.columns)
         return ObstaclePoints(distances[..., None] * self.directions, hit)
+
+
+def _distances(observations: np.ndarray, stacked_dim: int,
+               columns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, C) metres and whether each reading (exp(-distance)) at `columns` is a hit."""
+    observations = np.asarray(observations)
+    if observations.ndim != 2 or observations.shape[1] != stacked_dim:
+        raise ValueError(f"expected (N, {stacked_dim}) observations: {observations.shape}")
+    readings = observations[:, columns].astype(np.float64)
+    if not np.isfinite(readings).all() or (readings < 0).any():
+        raise ValueError("readings must be finite and >= 0 (exp(-distance))")
+    hit = readings > 0.0
+    # exp(-d) <= 1; a reading of 1 is distance 0. Misses get distance 0, masked by `hit`.
+    return contract.distances_from_lidar(np.where(hit, np.minimum(readings, 1.0), 1.0)), hit
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,14 +128,7 @@ class ScanSource:
                           layout.lidar_origin, layout.sector_directions)
 
     def obstacle_points(self, observations: np.ndarray) -> ObstaclePoints:
-        observations = np.asarray(observations)
-        if observations.ndim != 2 or observations.shape[1] != self.stacked_dim:
-            raise ValueError(f"expected (N, {self.stacked_dim}) observations: {observations.shape}")
-        readings = observations[:, self.columns].astype(np.float64)
-        if not np.isfinite(readings).all() or (readings < 0).any():
-            raise ValueError("scan readings must be finite and >= 0 (exp(-distance))")
-        hit = readings > 0.0
-        distances = contract.distances_from_lidar(np.where(hit, np.minimum(readings, 1.0), 1.0))
+        distances, hit = _distances(observations, self.stacked_dim, self.columns)
         points = self.origin + distances[:, :, None, None] * self.directions  # (N, S, 3, 2)
         return ObstaclePoints(points.reshape(len(points), -1, 2), np.repeat(hit, 3, axis=1))
 
