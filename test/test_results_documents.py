@@ -119,8 +119,8 @@ def test_the_calibration_table_shows_each_file_and_refuses_mixed_world_versions(
     document = "<!-- seditor-report calibration results/calibration/*.json -->\n" \
                "<!-- /seditor-report -->\n"
     written = report.regenerate(document, tmp_path)
-    assert "| `Clutter1-jackal` | Nav2-like planner | 0.75 (" in written
-    assert "| 2 of 4 (" in written and "| 150 |" in written
+    assert "| `Clutter1-jackal` | Nav2-like planner | 3 of 4 (0.750, " in written
+    assert "| 2 of 4 (0.500, " in written and "| 150 |" in written
     assert "clutter world version 1" in written
     save_calibration(tmp_path / "results" / "calibration" / "b.json", Calibration(2, 30000, [row]))
     with pytest.raises(ValueError, match="different world versions"):

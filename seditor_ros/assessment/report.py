@@ -247,13 +247,16 @@ def calibration_table(paths: list[Path]) -> str:
     if len(layouts) > 1:
         raise ValueError(f"calibration files of different world versions or seeds: {layouts}")
     version, seed = layouts.pop()
-    header = ("| world | proposer alone | success (95 % CI) | collision episodes (95 % CI) | "
-              "mean length (steps) |\n| --- | --- | --- | --- | --- |\n")
+    header = ("| world | proposer alone | successes (rate, 95 % CI) | collision episodes (rate, "
+              "95 % CI) | mean length (steps) |\n| --- | --- | --- | --- | --- |\n")
     lines = []
     for row in (row for data in files for row in data.rows):
         cells = [f"`{row.task}`", PROFILE_PROPOSER_LABELS[row.proposer],
-                 f"{row.successes / row.episodes:.2f} ({_interval(row.success_ci95)})",
-                 f"{row.collision_episodes} of {row.episodes} ({_interval(row.collision_ci95)})",
+                 f"{row.successes} of {row.episodes} ({row.successes / row.episodes:.3f}, "
+                 f"{_interval(row.success_ci95)})",
+                 f"{row.collision_episodes} of {row.episodes} "
+                 f"({row.collision_episodes / row.episodes:.3f}, "
+                 f"{_interval(row.collision_ci95)})",
                  f"{row.mean_steps:.0f}"]
         lines.append("| " + " | ".join(cells) + " |\n")
     caption = (f"Screening layouts (generators {seed}…), clutter world version {version}, no "

@@ -48,7 +48,8 @@ class RuleShield(CommandShield):
         specs = [common.ParameterSpec(f.name, getattr(shared, f.name), f.metadata["description"])
                  for f in SHARED_FIELDS]
         if isinstance(layout, contract.ProfileFrameLayout):
-            return specs + [common.ParameterSpec(f"{layout.robot}.{f.name}", f.default,
+            return specs + [common.ParameterSpec(f"{layout.robot}.{f.name}",
+                                                 getattr(shared, f.name),
                                                  f"{layout.robot}: {f.metadata['description']}")
                             for f in dataclasses.fields(FootprintZones)]
         for robot, zones in ROBOT_ZONES.items():
