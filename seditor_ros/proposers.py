@@ -130,8 +130,8 @@ class DwaMistuning:
 
 
 DWA_MISTUNING: dict[str, DwaMistuning] = {
-    "turtlebot3_burger": DwaMistuning(footprint_share=0.76, sensor_delay_steps=1),
-    "jackal": DwaMistuning(footprint_share=0.56, sensor_delay_steps=1),
+    "turtlebot3_burger": DwaMistuning(footprint_share=0.755, sensor_delay_steps=1),
+    "jackal": DwaMistuning(footprint_share=0.553, sensor_delay_steps=1),
 }
 """Per shipped profile, set so that the planner alone meets the calibration targets on the
 sparse world (docs/training.md, "Robot-profile worlds"); any other profile gets

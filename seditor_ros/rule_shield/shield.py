@@ -16,13 +16,19 @@ trigger, the most restrictive wins (stop > the smaller scale factor):
   ahead; points in the footprint already at t = 0 give 0 (stop). Like Nav2 the whole twist
   is scaled, turn rate included.
 
+On a robot profile (`ScanSource`, FootprintRuleParameters) the source is the scan's sectors
+(each sector's nearest return on its first, middle and last ray) and the zones sit on the
+profile's own footprint: a circle, or a convex polygon (the Jackal's rectangle) that turns
+with each simulated pose; the stop and slowdown zones are the footprint grown by margins.
+
 Where it differs from collision_monitor:
-- zones are circles around the robot centre (Nav2's `type: circle`), not polygons, and the
-  footprint is a circle per robot; a circle has no side to back out of, so the stop zone is
-  kept just outside the footprint (ROBOT_ZONES); the three zones are fixed and share
+- Safety Gym robots: zones are circles around the robot centre (Nav2's `type: circle`), and
+  the footprint is a circle per robot; a circle has no side to back out of, so the stop zone
+  is kept just outside the footprint (ROBOT_ZONES); the three zones are fixed and share
   `min_points`;
-- obstacle points are the hits of 64 rays per object group (exp(-distance) readings), not a
-  LaserScan or point cloud, and one hit can trigger (noise-free lidar, min_points 1);
+- obstacle points are the hits of 64 rays per object group (exp(-distance) readings), or a
+  profile scan's sectors, not a LaserScan or point cloud, and one hit can trigger
+  (min_points 1);
 - hazards are penetrable and cost only when the robot centre enters them, but here they are
   keep-out obstacles like vases (conservative by the footprint radius); inside a hazard
   the rays hit its wall from within, so the robot may stop there rather than leave;
