@@ -208,7 +208,8 @@ def test_grown_footprints_keep_their_margin_from_every_edge() -> None:
 def test_the_footprint_polygon_turns_with_the_robot() -> None:
     """An obstacle 0.2 m to the Jackal's left, beside its 0.33 m-wide body: driving on
     passes it, turning in place sweeps a corner (0.27 m from the centre) into it."""
-    approach_only = dataclasses.replace(JACKAL_PARAMETERS, stop_margin=0.0, slowdown_time=0.0)
+    approach_only = dataclasses.replace(JACKAL_PARAMETERS, stop_margin=0.0, slowdown_time=0.0,
+                                        time_before_collision=1.0)
     lidar = JACKAL.profile.lidar  # 0.12 m ahead of the centre
     seen = np.array([0.0, 0.2]) - JACKAL.lidar_origin
     ray = round((math.atan2(seen[1], seen[0]) - lidar.angle_min) / lidar.angle_increment)

@@ -147,13 +147,23 @@ SHARED_FIELDS = dataclasses.fields(ModelSettings)
 RuleParameters = RuleShieldParameters | FootprintRuleParameters
 """A Safety Gym robot's settings or a robot profile's."""
 
+PROFILE_SETTINGS: dict[str, dict[str, float]] = {
+    "turtlebot3_burger": {"time_before_collision": 2.0, "slowdown_ratio": 1.0},
+    "jackal": {"time_before_collision": 0.5, "slowdown_ratio": 1.0},
+}
+"""Each shipped profile's defaults that differ from the fields' own: the setting
+seditor-rule-sweep's fixed rule chose (the highest success among the grid's settings with
+at least 10x fewer violating steps per episode than no shield, ties to shorter episodes)
+behind the Nav2-like planner on 50 screening episodes of Clutter1 (results/rule_sweep/);
+zone_scale 1.0 chose the margins' own defaults."""
+
 
 def default_parameters(robot: str) -> RuleParameters:
     """`robot`'s default settings: a Safety Gym robot's, or a shipped robot profile's."""
     if robot in ROBOT_ZONES:
         return RuleShieldParameters(robot=robot, **dataclasses.asdict(ROBOT_ZONES[robot]))
     if robot in shipped_profiles():
-        return FootprintRuleParameters(robot=robot)
+        return FootprintRuleParameters(robot=robot, **PROFILE_SETTINGS.get(robot, {}))
     raise ValueError(f"unknown robot {robot!r}; expected one of {list(ROBOT_ZONES)} or a "
                      f"robot profile {shipped_profiles()}")
 
