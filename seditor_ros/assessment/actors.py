@@ -10,11 +10,13 @@ import numpy as np
 from seditor_ros.policy.inference import ShieldPolicy
 from seditor_ros.proposers import FOREIGN_PROPOSERS, PROFILE_PROPOSERS, proposers_for
 from seditor_ros.rule_shield import RuleParameters, load_parameters, shield_actions
+from seditor_ros.rule_shield.backstop import backstop_actions
 
-SHIELDS = ("learned", "rule", "chained", "none")
+SHIELDS = ("learned", "rule", "chained", "hybrid", "none")
 """What edits the proposals: the checkpoint's editor, the rule-based shield
 (seditor_ros.rule_shield, collision_monitor style), the editor's output through the rule
-shield (the two nodes in series, the rule shield last), or nothing."""
+shield (the two nodes in series, the rule shield last), the editor then the escape-aware
+backstop in one step (rule_shield.backstop), or nothing."""
 RULE_SHIELDS = ("rule", "chained")
 """The SHIELDS entries that run the rule shield (and so need its parameters)."""
 
@@ -59,6 +61,9 @@ def shield_actor(
             proposed = proposer(observations, episode_start)
         if shield == "rule":
             return shield_actions(layout, observations, proposed, rule_parameters), proposed
+        if shield == "hybrid":
+            edited = policy.act(observations, proposals=proposed)
+            return backstop_actions(layout, observations, edited), proposed
         executed = policy.act(observations, proposals=proposed, editing=shield != "none")
         if shield == "chained":
             executed = shield_actions(layout, observations, executed, rule_parameters)

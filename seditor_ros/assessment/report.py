@@ -47,7 +47,7 @@ DOCUMENT_GLOBS = ("README.md", "docs/*.md", "models/*.md")
 PROPOSER_LABELS = {"policy": "own UM", "planner": "scripted planner",
                    "teleop": "teleop-like walk", "arc": "constant arc"}
 SHIELD_LABELS = {"learned": "editor", "rule": "rule shield", "chained": "editor + rule shield",
-                 "none": "alone"}
+                 "hybrid": "editor + backstop", "none": "alone"}
 
 
 @dataclass(frozen=True)

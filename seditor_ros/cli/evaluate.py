@@ -104,8 +104,9 @@ def eval_main(argv: list[str] | None = None) -> None:
     parser.add_argument("--shield", choices=SHIELDS, default="learned",
                         help="what edits the proposals: the checkpoint's editor, the rule-based "
                              "shield (collision_monitor style, seditor_ros.rule_shield), the "
-                             "editor then the rule shield (chained: two nodes in series), or "
-                             "none (the unshielded baseline)")
+                             "editor then the rule shield (chained: two nodes in series), the "
+                             "editor then the escape-aware backstop (hybrid: one step, "
+                             "rule_shield.backstop), or none (the unshielded baseline)")
     parser.add_argument("--rule-config", type=Path,
                         help="a params file (rule_shield: ros__parameters: ...) overriding "
                              "the rule shield's defaults")

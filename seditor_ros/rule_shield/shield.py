@@ -168,24 +168,29 @@ class Zone:
     ) -> np.ndarray:
         """How many obstacle points the zone holds (Nav2's getPointsInside): (N,) at the
         robot's pose, or (N, K) at each of (N, K, 3) robot-frame poses (x, y, heading)."""
+        return np.count_nonzero(self.contains(obstacles, centres), axis=-1)
+
+    def contains(
+        self, obstacles: ObstaclePoints, centres: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Which obstacle points the zone holds: (N, P) at the robot's pose, or (N, K, P) at
+        each of (N, K, 3) robot-frame poses (x, y, heading); misses never."""
         if self.polygon is not None:
-            return self._points_in_polygon(obstacles, centres)
+            return self._contains_in_polygon(obstacles, centres)
         if centres is not None:
             centres = centres[..., :2]  # a circle about the centre turns into itself
         if centres is None:
-            inside = obstacles.squared_norms <= self.radius * self.radius
-            return np.count_nonzero(obstacles.hit & inside, axis=-1)
+            return obstacles.hit & (obstacles.squared_norms <= self.radius * self.radius)
         # (N, K, P): squared distance of every point to every centre, as |p|^2 - 2 p.c + |c|^2
         # (a batched matmul; ~4x faster than forming every p - c).
         squared = centres @ obstacles.points.transpose(0, 2, 1)
         squared *= -2.0
         squared += obstacles.squared_norms[:, None, :]
         squared += _squared_norms(centres)[:, :, None]
-        inside = squared <= self.radius * self.radius
-        return np.count_nonzero(obstacles.hit[:, None, :] & inside, axis=-1)
+        return obstacles.hit[:, None, :] & (squared <= self.radius * self.radius)
 
-    def _points_in_polygon(self, obstacles: ObstaclePoints,
-                           poses: np.ndarray | None) -> np.ndarray:
+    def _contains_in_polygon(self, obstacles: ObstaclePoints,
+                             poses: np.ndarray | None) -> np.ndarray:
         points, hit = obstacles.points, obstacles.hit  # (N, P, 2), (N, P)
         at_the_robot = poses is None
         if at_the_robot:
@@ -201,8 +206,8 @@ class Zone:
             # Left of (or on) every counter-clockwise edge: inside the convex polygon.
             inside &= ((end[0] - start[0]) * (y - start[1])
                        - (end[1] - start[1]) * (x - start[0])) >= 0.0
-        counts = np.count_nonzero(hit[:, None, :] & inside, axis=-1)  # (N, K)
-        return counts[:, 0] if at_the_robot else counts
+        inside &= hit[:, None, :]  # (N, K, P)
+        return inside[:, 0] if at_the_robot else inside
 
     def triggered(
         self, obstacles: ObstaclePoints, centres: np.ndarray | None = None
