@@ -2,9 +2,10 @@
 
 For one task: real observations from a planner-driven episode, the planner's proposals, and
 for each shield the time of one edit as a node makes it (one observation, one proposal, one
-torch thread): the learned editor (`ShieldPolicy.edit`, its gate included) and the rule
-shield (`rule_shield.shield_actions` on a batch of one). Nav2's collision_monitor README
-quotes about 4.5 ms per 360-point scan on its hardware, for scale.
+torch thread): the learned editor (`ShieldPolicy.edit`, its gate included), the rule
+shield (`rule_shield.shield_actions` on a batch of one) and the escape-aware backstop alone
+(`rule_shield.backstop.backstop_actions`, what the hybrid adds to the editor). Nav2's
+collision_monitor README quotes about 4.5 ms per 360-point scan on its hardware, for scale.
 
     .venv/bin/python bench/shield_cost.py --task PointGoal1 --iterations 5000
     .venv/bin/python bench/shield_cost.py --record results/bench/shield_cost-PointGoal1.json
@@ -26,6 +27,7 @@ from seditor_ros.nodes.common import checkpoint_path
 from seditor_ros.planner import goal_seeking_action
 from seditor_ros.policy.inference import ShieldPolicy
 from seditor_ros.rule_shield import load_parameters, shield_actions
+from seditor_ros.rule_shield.backstop import backstop_actions
 from sim_bridge.world import SafetyGymEnv
 
 
@@ -71,6 +73,9 @@ def main() -> None:
         "rule shield (shield_actions, batch of 1)":
             lambda i: shield_actions(editor_layout, editor_observations[i : i + 1],
                                      proposals[i : i + 1], rule),
+        "backstop alone (backstop_actions, batch of 1)":
+            lambda i: backstop_actions(editor_layout, editor_observations[i : i + 1],
+                                       proposals[i : i + 1]),
     }
     print(f"{args.task}, {args.iterations} edits each, the same {len(proposals)} planner "
           f"inputs in turn, one thread:")
