@@ -26,7 +26,7 @@ import numpy as np
 
 from seditor_ros import contract
 from seditor_ros.rule_shield.parameters import ROBOT_ZONES
-from seditor_ros.rule_shield.shield import Stop, Zone, obstacle_points
+from seditor_ros.rule_shield.shield import Stop, Zone, held_twist_poses, obstacle_points
 
 
 @dataclass(frozen=True)
@@ -80,19 +80,15 @@ def backstop_actions(
     start = np.zeros((len(commands), 1, 3))
     inside_now = zone.contains(obstacles, start)[:, 0, :]  # (N, P)
     distance_now = np.hypot(obstacles.points[..., 0], obstacles.points[..., 1])  # (N, P)
+    turn = commands[:, 1] * omega_max
     chosen = np.zeros(len(commands))
     undecided = np.ones(len(commands), dtype=bool)
     for scale in scales:
-        forward = commands[:, 0] * v_max * scale
-        turn = commands[:, 1] * omega_max
-        headings = turn[:, None] * dt * np.arange(steps)
-        x = np.cumsum(forward[:, None] * dt * np.cos(headings), axis=1)
-        y = np.cumsum(forward[:, None] * dt * np.sin(headings), axis=1)
-        poses = np.stack([x, y, turn[:, None] * dt * np.arange(1, steps + 1)], axis=-1)
+        poses = held_twist_poses(commands[:, 0] * v_max * scale, turn, dt, steps)
         inside = zone.contains(obstacles, poses)  # (N, K, P)
         closes = (inside & ~inside_now[:, None, :]).any(axis=(1, 2))
-        centre_distance = np.hypot(obstacles.points[:, None, :, 0] - x[..., None],
-                                   obstacles.points[:, None, :, 1] - y[..., None])
+        centre_distance = np.hypot(obstacles.points[:, None, :, 0] - poses[..., 0, None],
+                                   obstacles.points[:, None, :, 1] - poses[..., 1, None])
         deeper = (inside_now[:, None, :] & (centre_distance < distance_now[:, None, :] - 1e-9)
                   ).any(axis=(1, 2))
         fits = undecided & (~(closes | deeper) | (scale == 0.0))

@@ -292,6 +292,18 @@ class Slowdown(Action):
         return np.where(zone.triggered(obstacles), self.slowdown_ratio, NO_LIMIT)
 
 
+def held_twist_poses(forward: np.ndarray, turn: np.ndarray, dt: float,
+                     steps: int) -> np.ndarray:
+    """(N, steps, 3) robot-frame poses (x, y, heading) after each of `steps` Euler steps of
+    `dt` with the (N,) twists held (Nav2's projectState: move along the heading, then turn);
+    the start pose (the origin) is not included."""
+    headings = turn[:, None] * dt * np.arange(steps)  # at the start of each step
+    x = np.cumsum(forward[:, None] * dt * np.cos(headings), axis=1)
+    y = np.cumsum(forward[:, None] * dt * np.sin(headings), axis=1)
+    turned = turn[:, None] * dt * np.arange(1, steps + 1)  # each pose's heading
+    return np.stack([x, y, turned], axis=-1)
+
+
 @dataclass(frozen=True)
 class Approach(Action):
     """`action_type: approach` (the footprint zone): t_free / time_before_collision."""
@@ -304,12 +316,7 @@ class Approach(Action):
         # Nav2 steps while the loop time <= time_before_collision: poses at dt .. (K + 1) dt;
         # the tolerance keeps a ratio such as 0.3 / 0.1 = 2.9999999999999996 at 3 steps.
         steps = math.floor(horizon / dt + 1e-9) + 1
-        # Euler steps from the origin (Nav2's projectState): move along the heading, then turn.
-        headings = twist.turn[:, None] * dt * np.arange(steps)  # at the start of each step
-        x = np.cumsum(twist.forward[:, None] * dt * np.cos(headings), axis=1)
-        y = np.cumsum(twist.forward[:, None] * dt * np.sin(headings), axis=1)
-        turned = twist.turn[:, None] * dt * np.arange(1, steps + 1)  # each pose's heading
-        poses = np.stack([x, y, turned], axis=-1)
+        poses = held_twist_poses(twist.forward, twist.turn, dt, steps)
         poses = np.concatenate([np.zeros((len(poses), 1, 3)), poses], axis=1)  # from the origin
         collides = zone.triggered(obstacles, poses)  # (N, steps + 1)
         first = np.argmax(collides, axis=1)  # first colliding pose index; 0 also when none
