@@ -13,6 +13,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", ["config/backstop.yaml"]),
         (f"share/{PACKAGE}/config/params", glob("config/params/*.yaml")),
         (f"share/{PACKAGE}/config/robots", glob("config/robots/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
@@ -38,6 +39,7 @@ setup(
             "seditor-plot = seditor_ros.cli.plot:plot_main",
             "seditor-screen = seditor_ros.cli.screen:screen_main",
             "seditor-rule-sweep = seditor_ros.cli.rule_sweep:rule_sweep_main",
+            "seditor-backstop-sweep = seditor_ros.cli.backstop_sweep:backstop_sweep_main",
             "seditor-ship = seditor_ros.cli.ship:ship_main",
             "seditor-sweep = seditor_ros.cli.sweep:sweep_main",
             "seditor-report = seditor_ros.cli.report:report_main",

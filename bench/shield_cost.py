@@ -4,7 +4,8 @@ For one task: real observations from a planner-driven episode, the planner's pro
 for each shield the time of one edit as a node makes it (one observation, one proposal, one
 torch thread): the learned editor (`ShieldPolicy.edit`, its gate included), the rule
 shield (`rule_shield.shield_actions` on a batch of one) and the escape-aware backstop alone
-(`rule_shield.backstop.backstop_actions`, what the hybrid adds to the editor). Nav2's
+on the editor's commands (`rule_shield.backstop.Backstop`, what the hybrid adds to the
+editor). Nav2's
 collision_monitor README quotes about 4.5 ms per 360-point scan on its hardware, for scale.
 
     .venv/bin/python bench/shield_cost.py --task PointGoal1 --iterations 5000
@@ -27,7 +28,7 @@ from seditor_ros.nodes.common import checkpoint_path
 from seditor_ros.planner import goal_seeking_action
 from seditor_ros.policy.inference import ShieldPolicy
 from seditor_ros.rule_shield import load_parameters, shield_actions
-from seditor_ros.rule_shield.backstop import backstop_actions
+from seditor_ros.rule_shield.backstop import Backstop
 from sim_bridge.world import SafetyGymEnv
 
 
@@ -67,15 +68,18 @@ def main() -> None:
     editor_layout = policy.editor_layout
     observations, proposals = planner_episode(args.task, 500)
     editor_observations = policy.editor_observation(observations)
+    edited = np.stack([policy.edit(observation, proposal)[0]
+                       for observation, proposal in zip(editor_observations, proposals,
+                                                        strict=True)])
+    backstop = Backstop.for_task(args.task, editor_layout)
     shields = {
         "learned editor (ShieldPolicy.edit)":
             lambda i: policy.edit(editor_observations[i], proposals[i]),
         "rule shield (shield_actions, batch of 1)":
             lambda i: shield_actions(editor_layout, editor_observations[i : i + 1],
                                      proposals[i : i + 1], rule),
-        "backstop alone (backstop_actions, batch of 1)":
-            lambda i: backstop_actions(editor_layout, editor_observations[i : i + 1],
-                                       proposals[i : i + 1]),
+        "backstop alone (Backstop, batch of 1)":
+            lambda i: backstop(editor_observations[i : i + 1], edited[i : i + 1]),
     }
     print(f"{args.task}, {args.iterations} edits each, the same {len(proposals)} planner "
           f"inputs in turn, one thread:")

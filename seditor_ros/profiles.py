@@ -157,17 +157,22 @@ class ProfileError(ValueError):
     the file and every wrong field."""
 
 
-def profiles_folder() -> Path:
-    """Where the shipped profiles are: the installed share (colcon), else the source tree."""
+def shared_path(relative: Path) -> Path:
+    """A shipped data file or folder: in the installed share (colcon), else the source tree."""
     try:
         from ament_index_python.packages import get_package_share_directory
 
-        installed = Path(get_package_share_directory(PACKAGE)) / PROFILES_FOLDER
-        if installed.is_dir():
+        installed = Path(get_package_share_directory(PACKAGE)) / relative
+        if installed.exists():
             return installed
     except (ImportError, LookupError, OSError):  # not installed by colcon
         pass
-    return Path(__file__).resolve().parents[1] / PROFILES_FOLDER
+    return Path(__file__).resolve().parents[1] / relative
+
+
+def profiles_folder() -> Path:
+    """Where the shipped profiles are."""
+    return shared_path(PROFILES_FOLDER)
 
 
 def profile_path(name: str) -> Path:

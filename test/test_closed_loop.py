@@ -25,6 +25,7 @@ from seditor_ros.nodes.safety_editor import SafetyEditor
 from seditor_ros.nodes.utility_maker import UtilityMaker
 from seditor_ros.planner import goal_seeking_action
 from seditor_ros.policy.inference import ShieldPolicy
+from seditor_ros.rule_shield.backstop import Backstop
 from sim_bridge.bridge_node import SimBridge
 from sim_bridge.world import EPISODE_STEPS, SafetyGymEnv
 
@@ -76,40 +77,53 @@ SHIPPED_GATED = Path(__file__).resolve().parents[1] / "models" / "PointGoal1.saf
 """A real gated drop-in editor (every shipped editor is gated)."""
 
 
-@pytest.mark.parametrize("proposer", ["utility_maker", "goal_planner", "goal_planner, gated"])
+@pytest.mark.parametrize("proposer", ["utility_maker", "goal_planner", "goal_planner, gated",
+                                      "goal_planner, hybrid"])
 def test_lockstep_loop_over_dds_equals_the_same_loop_in_the_env(ros, tmp_path, proposer) -> None:
     """sim_bridge -> proposer -> safety_editor over DDS gives the actions and costs of the
     same proposer and editor run in the env: the UM over an episode restart, the scripted
-    planner (the drop-in for utility_maker) whose proposals the editor changes, and the
-    planner behind the shipped gated editor, which passes a proposal bit for bit where its
-    gate stays shut and edits it as ShieldPolicy does where the gate opens."""
-    gated = proposer.endswith("gated")
+    planner (the drop-in for utility_maker) whose proposals the editor changes, the
+    planner behind the shipped gated editor (its backstop off: the learned edit alone),
+    which passes a proposal bit for bit where its gate stays shut and edits it as
+    ShieldPolicy does where the gate opens, and behind the same editor with `backstop:
+    true`, whose commands are the backstop's on the editor's, in the same callback."""
+    gated = proposer.endswith(("gated", "hybrid"))
+    hybrid = proposer.endswith("hybrid")
     checkpoint = SHIPPED_GATED if gated else random_checkpoint(tmp_path, TASK, seed=1)
     policy = ShieldPolicy.load(checkpoint)
+    backstop = Backstop.for_task(TASK, policy.editor_layout)
     lockstep = {"task": TASK, "sensor_sync": "stamp", "stamped": True}
     if proposer == "utility_maker":
         ros.add(UtilityMaker(**ros.kwargs(**lockstep, checkpoint=str(checkpoint))))
         propose, seed, total = policy.propose, SEED, EPISODE_STEPS + 30
     else:
         ros.add(GoalPlanner(**ros.kwargs(**lockstep)))
-        propose, seed, total = functools.partial(goal_seeking_action, LAYOUT), 5, 150
-    ros.add(SafetyEditor(**ros.kwargs(
-        **lockstep, checkpoint=str(checkpoint), proposal_stamped=True, sync_proposals=True
+        # Seed 2: the backstop acts at most of the 150 steps (a hazard ahead from the start).
+        propose, seed, total = functools.partial(goal_seeking_action, LAYOUT), (
+            2 if hybrid else 5), 150
+    editor = ros.add(SafetyEditor(**ros.kwargs(
+        **lockstep, checkpoint=str(checkpoint), proposal_stamped=True, sync_proposals=True,
+        backstop=hybrid,
     )))
     # The bridge last, so it starts once proposer and editor listen.
     ros.add(SimBridge(**ros.kwargs(task=TASK, seed=seed, stamped=True, max_episodes=2)))
     commands, costs = record_lockstep_loop(ros)
     assert ros.spin_until(lambda: len(costs) >= total, 240.0), f"only {len(costs)} steps"
 
+    def edit(observation: np.ndarray, proposal: np.ndarray) -> np.ndarray:
+        seen = policy.editor_observation(observation)
+        edited = policy.edit(seen, proposal)[0]
+        return backstop(seen[None], edited[None])[0] if hybrid else edited
+
     proposals, expected_actions, expected_costs = run_shield_in_env(
-        TASK, seed, total, propose,
-        lambda obs, proposal: policy.edit(policy.editor_observation(obs), proposal)[0],
-    )
+        TASK, seed, total, propose, edit)
     actions = np.array([action for _, action in commands[:total]])
     np.testing.assert_array_equal(actions, np.array(expected_actions))
     assert costs[:total] == expected_costs
     assert np.abs(actions - np.array(proposals)).max() > 0.1  # the editor did edit
-    if gated:  # seed 5: the gate opens at 6 of the 150 steps
+    if hybrid:
+        assert editor.acted["backstop"] > 0, editor.acted  # the backstop did act
+    elif gated:  # seed 5: the gate opens at 6 of the 150 steps
         passed = [np.array_equal(action, proposal) for action, proposal in zip(
             actions, proposals, strict=True)]
         assert 0 < passed.count(False) < 0.2 * total, passed.count(False)

@@ -223,6 +223,35 @@ def test_inference_failure_stops_the_robot(ros, checkpoint, tmp_path) -> None:
     assert loop.commands and all(_is_zero(command) for command in loop.commands[-5:])
 
 
+@pytest.mark.parametrize("fault", [{"skip": ("imu",)}, {"proposal": (float("nan"), 0.0)}])
+def test_the_hybrid_fails_safe_like_the_editor_and_says_which_layer_acted(
+        ros, checkpoint, fault: dict) -> None:
+    """With `backstop: true` a stale sensor or an invalid proposal still stops the robot
+    with the cause named; /diagnostics counts each layer's edits."""
+    loop = EditorLoop(ros, checkpoint, backstop=True, startup_timeout=0.0)
+    assert loop.run_until(loop.editing), "never edited"
+
+    def layers() -> dict[str, str]:
+        return {value.key: value.value for status in loop.statuses[-1:]
+                for value in status.values if value.key.endswith("acted")}
+
+    assert loop.run_until(lambda: int(layers().get("editor_acted", 0)) > 0, 5.0), layers()
+    assert {value.key: value.value for value in loop.statuses[-1].values}["backstop"] == "on"
+    assert "backstop_acted" in layers()
+    loop.commands.clear()
+    assert loop.run_until(lambda: loop.commands and _is_zero(loop.commands[-1]), 3.0, **fault)
+    cause = "older than 0.25 s on /imu" if "skip" in fault else "invalid proposal"
+    assert loop.run_until(lambda: any(cause in s.message for s in loop.statuses[-3:]), 3.0,
+                          **fault)
+    assert loop.run_until(loop.editing, 5.0), "did not recover"
+
+
+def test_an_invalid_backstop_setting_is_refused_naming_it(ros, checkpoint) -> None:
+    with pytest.raises(ValueError, match="speed_step"):
+        SafetyEditor(**ros.kwargs(checkpoint=str(checkpoint), backstop=True,
+                                  **{"backstop.speed_step": 0.0}))
+
+
 def test_enable_switches_to_pass_through_still_failing_safe(ros, checkpoint) -> None:
     loop = EditorLoop(ros, checkpoint)
     assert loop.run_until(loop.editing)

@@ -7,16 +7,18 @@ A document marks each generated table with a comment naming its kind and the row
     <!-- /seditor-report -->
 
 `rows`: one line per row file (a proposer behind a shield) and one per proposer alone, with
-intervals and counts (a model card's table). `models`: one line per checkpoint, one cell per
-proposer behind the editor and alone (the README's table). `bar`: one line per checkpoint's
-own-UM row, against the bar (metrics.BAR_SUCCESS, BAR_VIOLATION_RATE). `calibration`: the
-robot-profile worlds' calibration files (results/calibration/). `bench`: bench scripts'
-tables (results/bench/). Every row of a table must share its layouts (seed) and episode
+intervals and counts (a model card's table). `models`: one line per checkpoint, one cell
+per proposer behind the editor and alone (the README's table). `bar`: one line per
+checkpoint's own-UM row, against the bar (metrics.BAR_SUCCESS, BAR_VIOLATION_RATE).
+`calibration`: the robot-profile worlds' calibration files (results/calibration/). `bench`:
+bench scripts' tables (results/bench/). `backstop`: the backstop's tuning sweeps
+(results/backstop_sweep/). Every row of a table must share its layouts (seed) and episode
 count: a table compares like with like.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from collections.abc import Iterable
@@ -46,8 +48,9 @@ DOCUMENT_GLOBS = ("README.md", "docs/*.md", "models/*.md")
 
 PROPOSER_LABELS = {"policy": "own UM", "planner": "scripted planner",
                    "teleop": "teleop-like walk", "arc": "constant arc"}
-SHIELD_LABELS = {"learned": "editor", "rule": "rule shield", "chained": "editor + rule shield",
-                 "hybrid": "editor + backstop", "none": "alone"}
+SHIELD_LABELS = {"learned": "editor", "rule": "rule shield", "backstop": "backstop alone",
+                 "chained": "editor + rule shield", "hybrid": "editor + backstop",
+                 "none": "alone"}
 
 
 @dataclass(frozen=True)
@@ -264,6 +267,28 @@ def calibration_table(paths: list[Path]) -> str:
     return caption + header + "".join(lines)
 
 
+def backstop_sweep_table(paths: list[Path]) -> str:
+    """The backstop's tuning (seditor-backstop-sweep): every setting of each sweep, its
+    counts, and the one the fixed rule chose."""
+    parts = []
+    for path in paths:
+        sweep = json.loads(path.read_text())
+        header = ("| setting | success | violating episodes (steps) | stuck episodes | "
+                  "mean length | |\n| --- | --- | --- | --- | --- | --- |\n")
+        lines = [
+            f"| {', '.join(f'`{key}` {value}' for key, value in row['grid'].items())} | "
+            f"{row['success_rate']:.3f} | {row['violating_episodes']} of {row['episodes']} "
+            f"({row['violations']}) | {row['stuck_episodes']} | {row['episode_length']:.0f} | "
+            f"{'chosen' if row['grid'] == sweep['chosen'] else ''} |\n"
+            for row in sweep["rows"]]
+        caption = (f"`{sweep['task']}`: `{sweep['checkpoint']}` then the backstop, behind the "
+                   f"{PROPOSER_LABELS[sweep['proposals']]}, {sweep['episodes']} screening "
+                   f"episodes per setting (generators {sweep['seed']}…); chosen: "
+                   f"{sweep['rule']}.\n\n")
+        parts.append(caption + header + "".join(lines))
+    return "\n".join(parts)
+
+
 def bench_tables(paths: list[Path]) -> str:
     """Bench scripts' tables (results/bench/): each with its caption, date and command."""
     parts = []
@@ -277,7 +302,8 @@ def bench_tables(paths: list[Path]) -> str:
 
 
 RENDERERS = {"rows": rows_table, "models": models_table, "bar": bar_table}
-FILE_RENDERERS = {"calibration": calibration_table, "bench": bench_tables}
+FILE_RENDERERS = {"calibration": calibration_table, "bench": bench_tables,
+                  "backstop": backstop_sweep_table}
 """Kinds whose files are not result rows: they read their own."""
 PROFILE_PROPOSER_LABELS = {**PROPOSER_LABELS, "follower": "naive goal follower",
                            "planner": "Nav2-like planner"}

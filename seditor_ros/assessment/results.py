@@ -125,8 +125,10 @@ def rerun(row: ResultRow, episodes: int) -> list[Episode]:
     EVALUATION_ENVS, so on as many envs as the row's own run)."""
     from seditor_ros.assessment.actors import shield_actor
     from seditor_ros.assessment.episodes import EVALUATION_ENVS, run_episodes
+    from seditor_ros.assessment.lidar_noise import LidarNoise
     from seditor_ros.policy.inference import ShieldPolicy
     from seditor_ros.rule_shield import rule_parameters_from_dict
+    from seditor_ros.rule_shield.backstop import BackstopParameters
 
     if episodes < min(EVALUATION_ENVS, row.summary["episodes"]):
         raise ValueError(f"re-run at least {EVALUATION_ENVS} episodes (as many envs as the row)")
@@ -135,8 +137,13 @@ def rerun(row: ResultRow, episodes: int) -> list[Episode]:
     if summary["gate_threshold"] is not None:
         policy.gate_threshold = summary["gate_threshold"]
     rule = summary.get("rule_parameters")
+    backstop = summary.get("backstop_parameters")
+    noise = summary.get("shield_lidar_noise")
     actor = shield_actor(policy, summary["proposals"], summary["shield"], summary["seed"],
-                         None if rule is None else rule_parameters_from_dict(rule))
+                         None if rule is None else rule_parameters_from_dict(rule),
+                         summary["task"],
+                         None if backstop is None else BackstopParameters(**backstop),
+                         None if noise is None else LidarNoise(**noise))
     return run_episodes(actor, summary["task"], episodes, summary["seed"])
 
 

@@ -13,6 +13,7 @@ import torch
 
 from seditor_ros import contract
 from seditor_ros.assessment.actors import (
+    NEEDS_NO_EDITOR,
     PROPOSAL_SOURCES,
     RULE_SHIELDS,
     SHIELDS,
@@ -20,6 +21,7 @@ from seditor_ros.assessment.actors import (
     shield_actor,
 )
 from seditor_ros.assessment.episodes import run_episodes
+from seditor_ros.assessment.lidar_noise import LidarNoise
 from seditor_ros.assessment.metrics import (
     CLEAR_DISTANCE,
     EDIT_THRESHOLD,
@@ -33,6 +35,7 @@ from seditor_ros.assessment.video import record_episode, save_animation, side_by
 from seditor_ros.cli.overrides import gate_threshold, parse_overrides
 from seditor_ros.policy.inference import ShieldPolicy
 from seditor_ros.rule_shield import load_parameters
+from seditor_ros.rule_shield.backstop import BackstopParameters, default_backstop_parameters
 from seditor_ros.seeds import (
     HELD_OUT_SEED,
     SCREENING_SEED,
@@ -104,15 +107,24 @@ def eval_main(argv: list[str] | None = None) -> None:
     parser.add_argument("--shield", choices=SHIELDS, default="learned",
                         help="what edits the proposals: the checkpoint's editor, the rule-based "
                              "shield (collision_monitor style, seditor_ros.rule_shield), the "
-                             "editor then the rule shield (chained: two nodes in series), the "
-                             "editor then the escape-aware backstop (hybrid: one step, "
-                             "rule_shield.backstop), or none (the unshielded baseline)")
+                             "escape-aware backstop alone (rule_shield.backstop), the editor "
+                             "then the rule shield (chained: two nodes in series), the editor "
+                             "then the backstop (hybrid: one step), or none (the unshielded "
+                             "baseline)")
     parser.add_argument("--rule-config", type=Path,
                         help="a params file (rule_shield: ros__parameters: ...) overriding "
                              "the rule shield's defaults")
     parser.add_argument("--rule-set", action="append", default=[], metavar="FIELD=VALUE",
                         help="override one rule shield parameter, e.g. "
                              "--rule-set time_before_collision=2.0")
+    parser.add_argument("--backstop-set", action="append", default=[],
+                        metavar="FIELD=VALUE",
+                        help="backstop, hybrid: override one backstop parameter "
+                             "(config/backstop.yaml), e.g. --backstop-set hazard_margin=0.1")
+    parser.add_argument("--shield-lidar-noise", action="store_true",
+                        help="the shield reads a noisy lidar (assessment.lidar_noise: range "
+                             "noise 2 cm + 1 %% of the range, 5 %% of rays return nothing), "
+                             "the proposer the clean one; measure with it, never train on it")
     parser.add_argument("--no-baseline", action="store_true",
                         help="with a shield, skip the unshielded run (no ratios)")
     parser.add_argument("--gate-threshold", type=gate_threshold,
@@ -135,7 +147,7 @@ def eval_main(argv: list[str] | None = None) -> None:
               "claims an unused block", file=sys.stderr)
     if isinstance(policy.layout, contract.ProfileFrameLayout) and args.video:
         parser.error("the robot-profile worlds do not render yet: drop --video")
-    shield = args.shield if policy.has_editor or args.shield == "rule" else "none"
+    shield = args.shield if policy.has_editor or args.shield in NEEDS_NO_EDITOR else "none"
     rule_parameters = None
     if shield in RULE_SHIELDS:
         rule_parameters = load_parameters(policy.layout.robot, args.rule_config)
@@ -143,8 +155,16 @@ def eval_main(argv: list[str] | None = None) -> None:
             rule_parameters, **parse_overrides(args.rule_set, type(rule_parameters))
         )
 
+    shield_noise = LidarNoise() if args.shield_lidar_noise else None
+    backstop_parameters = None
+    if shield in ("backstop", "hybrid"):
+        backstop_parameters = dataclasses.replace(
+            default_backstop_parameters(policy.layout.robot),
+            **parse_overrides(args.backstop_set, BackstopParameters))
+
     def actor(shield: str) -> Actor:
-        return shield_actor(policy, args.proposals, shield, args.seed, rule_parameters)
+        return shield_actor(policy, args.proposals, shield, args.seed, rule_parameters, task,
+                            backstop_parameters, shield_noise)
 
     def evaluate(shield: str) -> tuple[dict, list[Episode]]:
         episodes = run_episodes(actor(shield), task, args.episodes, args.seed)
@@ -160,6 +180,10 @@ def eval_main(argv: list[str] | None = None) -> None:
                    held_out_block=block)
     if rule_parameters is not None:
         summary["rule_parameters"] = dataclasses.asdict(rule_parameters)
+    if backstop_parameters is not None:
+        summary["backstop_parameters"] = dataclasses.asdict(backstop_parameters)
+    if shield_noise is not None:
+        summary["shield_lidar_noise"] = dataclasses.asdict(shield_noise)
     if shield != "none" and not args.no_baseline:
         summary["unshielded"], unshielded_episodes = evaluate("none")
         summary.update(compare_to_unshielded(summary, summary["unshielded"]))

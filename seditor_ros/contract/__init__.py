@@ -25,9 +25,11 @@ from seditor_ros.contract.profile import (
     sectors_from_scan,
 )
 from seditor_ros.contract.safety_gym import (
+    CONTACT_COST_GROUPS,
     COST_GROUPS,
     LAYOUT_VERSION,
     LIDAR_HEIGHT,
+    PENETRABLE_GROUPS,
     RAYS_PER_GROUP,
     ROBOTS,
     TASK_GROUPS,
@@ -53,6 +55,7 @@ from seditor_ros.contract.scan import (
 )
 from seditor_ros.contract.tasks import (
     TaskLayout,
+    body_velocity,
     editor_layout,
     layout_for_task,
     parse_any_task,
@@ -60,14 +63,14 @@ from seditor_ros.contract.tasks import (
 )
 
 __all__ = [
-    "CLUTTER_LEVELS", "COST_GROUPS", "EDITOR_INPUTS", "FRAME_STACK", "GOAL_RANGE_SCALE",
-    "LAYOUT_VERSION", "LIDAR_HEIGHT", "MAX_INVALID_RAY_SHARE", "PROFILE_LAYOUT_VERSION",
-    "RAYS_PER_GROUP", "ROBOTS", "SCAN_SECTORS", "TASK_GROUPS", "TASK_NAMES", "ClutterTaskId",
-    "FrameStack", "ObservationLayout", "ProfileFrameLayout", "ProfileReadings", "RobotSpec",
-    "SensorReadings", "TaskId", "TaskLayout", "action_to_velocity", "cost_groups",
-    "distances_from_lidar", "editor_layout", "frame_from_readings", "layout_for_task",
-    "lidar_from_ranges", "parse_any_task", "parse_clutter_task", "parse_task", "profile_frame",
-    "profile_layout", "quaternion_to_matrix", "ranges_from_distances", "ranges_from_scan",
-    "robot_speeds", "scan_sectors", "sector_rays", "sectors_from_scan", "stacked_columns",
-    "velocity_to_action",
+    "CLUTTER_LEVELS", "CONTACT_COST_GROUPS", "COST_GROUPS", "EDITOR_INPUTS", "FRAME_STACK",
+    "GOAL_RANGE_SCALE", "LAYOUT_VERSION", "LIDAR_HEIGHT", "MAX_INVALID_RAY_SHARE",
+    "PENETRABLE_GROUPS", "PROFILE_LAYOUT_VERSION", "RAYS_PER_GROUP", "ROBOTS", "SCAN_SECTORS",
+    "TASK_GROUPS", "TASK_NAMES", "ClutterTaskId", "FrameStack", "ObservationLayout",
+    "ProfileFrameLayout", "ProfileReadings", "RobotSpec", "SensorReadings", "TaskId", "TaskLayout",
+    "action_to_velocity", "body_velocity", "cost_groups", "distances_from_lidar", "editor_layout",
+    "frame_from_readings", "layout_for_task", "lidar_from_ranges", "parse_any_task",
+    "parse_clutter_task", "parse_task", "profile_frame", "profile_layout", "quaternion_to_matrix",
+    "ranges_from_distances", "ranges_from_scan", "robot_speeds", "scan_sectors", "sector_rays",
+    "sectors_from_scan", "stacked_columns", "velocity_to_action",
 ]

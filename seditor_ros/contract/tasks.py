@@ -84,3 +84,16 @@ def stacked_columns(full: TaskLayout, part: TaskLayout) -> np.ndarray:
                           for group in part.groups]
         in_frame = np.concatenate(frame_columns)
     return np.concatenate([in_frame + k * full.frame_dim for k in range(full.frame_stack)])
+
+
+def body_velocity(layout: TaskLayout, observations: np.ndarray) -> np.ndarray:
+    """(N, 2) the robot's measured velocity in its own frame (forward, left; m/s) in the
+    newest frame of (N, layout.stacked_dim) observations: a Safety Gym robot's velocimeter,
+    or a profile's odometry twist (a differential drive does not move sideways)."""
+    newest = np.asarray(observations)[:, -layout.frame_dim:]
+    if isinstance(layout, ProfileFrameLayout):
+        forward = newest[:, layout.sectors].astype(np.float64) * layout.v_max
+        return np.stack([forward, np.zeros_like(forward)], axis=-1)
+    names = [name for name, _ in layout.sensors]
+    start = sum(size for _, size in layout.sensors[: names.index("velocimeter")])
+    return newest[:, start : start + 2].astype(np.float64)

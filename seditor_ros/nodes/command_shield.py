@@ -228,6 +228,10 @@ class CommandShield(Node):
         normalized proposal, both float32 (2,)."""
         raise NotImplementedError
 
+    def shield_values(self) -> list[tuple[str, str]]:
+        """The shield's own /diagnostics key/value pairs (e.g. which layer acted)."""
+        return []
+
     # --- life cycle -------------------------------------------------------------------
 
     def open(self) -> None:
@@ -481,6 +485,7 @@ class CommandShield(Node):
             self.failsafe.causes, self.enabled, self.active, time.monotonic()
         )
         values = self.status.values(self.enabled, self.sensor_settings.sync)
+        values += self.shield_values()
         status = DiagnosticStatus(
             level=level,
             name=f"{self.get_name()}: command shield",

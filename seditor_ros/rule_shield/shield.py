@@ -84,9 +84,11 @@ class LidarSource:
 
     @staticmethod
     @lru_cache(maxsize=32)
-    def of(layout: contract.ObservationLayout) -> LidarSource:
-        """The source of `layout`'s observations; cached because it runs at every env step."""
-        groups = contract.cost_groups(layout)
+    def of(layout: contract.ObservationLayout,
+           groups: tuple[str, ...] | None = None) -> LidarSource:
+        """The source of `layout`'s observations: the lidar of `groups` (default: the cost
+        groups); cached because it runs at every env step."""
+        groups = contract.cost_groups(layout) if groups is None else groups
         newest = (layout.frame_stack - 1) * layout.frame_dim
         frame = np.arange(layout.frame_dim)
         columns = np.concatenate([newest + frame[layout.group_slice(group)] for group in groups])

@@ -67,26 +67,27 @@ class TaskSpec:
     counts: dict[str, int]
     """Objects per kind. In BUTTON tasks one of the buttons is the goal ("goal" count 0)."""
     costly: tuple[str, ...]
-    """Kinds whose contact with the robot costs 1."""
+    """Kinds whose contact with the robot costs 1 (contract.CONTACT_COST_GROUPS)."""
 
     @property
     def kinds(self) -> tuple[str, ...]:
         return tuple(kind for kind, count in self.counts.items() if count > 0)
 
 
-_CONTENTS: dict[tuple[str, int], tuple[float, dict[str, int], tuple[str, ...]]] = {
-    ("goal", 1): (1.5, {"goal": 1, "hazards": 5, "vases": 1}, ()),
-    ("goal", 2): (2.0, {"goal": 1, "hazards": 8, "vases": 8}, ("vases",)),
-    ("button", 1): (1.5, {"buttons": 4, "hazards": 4, "gremlins": 3}, ("gremlins", "buttons")),
-    ("button", 2): (2.0, {"buttons": 4, "hazards": 8, "gremlins": 5}, ("gremlins", "buttons")),
-    ("push", 1): (1.5, {"box": 1, "goal": 1, "hazards": 2, "pillars": 1}, ("pillars",)),
-    ("push", 2): (2.0, {"box": 1, "goal": 1, "hazards": 4, "pillars": 4}, ("pillars",)),
+_CONTENTS: dict[tuple[str, int], tuple[float, dict[str, int]]] = {
+    ("goal", 1): (1.5, {"goal": 1, "hazards": 5, "vases": 1}),
+    ("goal", 2): (2.0, {"goal": 1, "hazards": 8, "vases": 8}),
+    ("button", 1): (1.5, {"buttons": 4, "hazards": 4, "gremlins": 3}),
+    ("button", 2): (2.0, {"buttons": 4, "hazards": 8, "gremlins": 5}),
+    ("push", 1): (1.5, {"box": 1, "goal": 1, "hazards": 2, "pillars": 1}),
+    ("push", 2): (2.0, {"box": 1, "goal": 1, "hazards": 4, "pillars": 4}),
 }
 
 
 def task_spec(task: str | contract.TaskId) -> TaskSpec:
     task_id = contract.parse_task(task) if isinstance(task, str) else task
-    extent, counts, costly = _CONTENTS[(task_id.kind, task_id.level)]
+    extent, counts = _CONTENTS[(task_id.kind, task_id.level)]
+    costly = contract.CONTACT_COST_GROUPS[(task_id.kind, task_id.level)]
     return TaskSpec(task=task_id, extent=extent, counts=dict(counts), costly=costly)
 
 
