@@ -5,12 +5,13 @@ first episodes come out the same when run again."""
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import pytest
 import torch
 
-from seditor_ros.assessment import report
+from seditor_ros.assessment import backstop_sweep, report
 from seditor_ros.assessment.clutter_episodes import (
     Calibration,
     ClutterEpisode,
@@ -29,9 +30,10 @@ from seditor_ros.assessment.results import (
 )
 from seditor_ros.seeds import block_uses, held_out_block
 
-ROWS = sorted([*RESULTS_DIR.glob("[A-Z]*/*.json"), *RESULTS_DIR.glob("realtime/*.json")])
-"""The result rows: each task's folder and the realtime study (calibration/ and bench/ hold
-other records)."""
+ROWS = sorted([*RESULTS_DIR.glob("[A-Z]*/*.json"), *RESULTS_DIR.glob("realtime/*.json"),
+               *RESULTS_DIR.glob("head_to_head/*/*/*.json")])
+"""The result rows: each task's folder, the realtime study and the hybrid's head-to-head
+(calibration/, bench/ and backstop_sweep/ hold other records)."""
 RERUN_EPISODES = 10
 """One episode per evaluation env: the first episode of each of the row's ten generators."""
 
@@ -125,6 +127,30 @@ def test_the_calibration_table_shows_each_file_and_refuses_mixed_world_versions(
     save_calibration(tmp_path / "results" / "calibration" / "b.json", Calibration(2, 30000, [row]))
     with pytest.raises(ValueError, match="different world versions"):
         report.regenerate(document, tmp_path)
+
+
+def test_the_backstop_table_shows_every_setting_and_marks_the_fixed_rules_choice(
+        tmp_path) -> None:
+    (tmp_path / "results" / "backstop_sweep").mkdir(parents=True)
+
+    def row(margin: float, success: float, violating: int) -> dict:
+        return {"grid": {"hazard_margin": margin}, "success_rate": success, "episodes": 1000,
+                "violating_episodes": violating, "violations": 3 * violating,
+                "stuck_episodes": 2, "episode_length": 95.0}
+
+    rows = [row(0.02, 1.0, 1), row(0.05, 0.99, 0), row(0.1, 0.97, 0)]
+    chosen = backstop_sweep.chosen_setting(rows)["grid"]
+    assert chosen == {"hazard_margin": 0.05}  # the most successful with none violating
+    assert backstop_sweep.chosen_setting(rows[:1])["grid"] == {"hazard_margin": 0.02}
+    sweep = {"task": "PointGoal1", "checkpoint": "models/PointGoal1.safetensors",
+             "proposals": "planner", "episodes": 1000, "seed": 30000,
+             "rule": backstop_sweep.CHOICE_RULE, "rows": rows, "chosen": chosen}
+    (tmp_path / "results" / "backstop_sweep" / "a.json").write_text(json.dumps(sweep))
+    document = "<!-- seditor-report backstop results/backstop_sweep/*.json -->\n" \
+               "<!-- /seditor-report -->\n"
+    written = report.regenerate(document, tmp_path)
+    assert "| `hazard_margin` 0.05 | 0.990 | 0 of 1000 (0) | 2 | 95 | chosen |" in written
+    assert "| `hazard_margin` 0.02 | 1.000 | 1 of 1000 (3) | 2 | 95 |  |" in written
 
 
 @pytest.mark.parametrize("path", ROWS, ids=[str(path.relative_to(RESULTS_DIR)) for path in ROWS])

@@ -149,21 +149,25 @@ def response_poses(velocity: np.ndarray, forward: np.ndarray, turn: np.ndarray, 
     from a turning body: POINT slides like a puck; 0 for a robot that does not slip). The
     held twist of Nav2's approach model is the case of a robot already at the command that
     does not slip."""
-    speed = velocity[:, 0].copy()
-    sideways = velocity[:, 1].copy() if slip_time > 0 else np.zeros(len(velocity))
-    decay = math.exp(-dt / slip_time) if slip_time > 0 else 0.0
+    slips = slip_time > 0
+    decay = math.exp(-dt / slip_time) if slips else 0.0
     step_change = acceleration * dt
-    x, y, heading = np.zeros(len(speed)), np.zeros(len(speed)), np.zeros(len(speed))
-    poses = np.empty((len(speed), steps, 3))
-    for k in range(steps):
-        speed += np.clip(forward - speed, -step_change, step_change)
-        sideways = sideways * decay - turn * speed * dt * (slip_time > 0)
-        cos, sin = np.cos(heading), np.sin(heading)
-        x = x + (speed * cos - sideways * sin) * dt
-        y = y + (speed * sin + sideways * cos) * dt
-        heading = heading + turn * dt
-        poses[:, k, 0], poses[:, k, 1], poses[:, k, 2] = x, y, heading
-    return poses
+    speed, sideways = velocity[:, 0].copy(), velocity[:, 1].copy()
+    speeds = np.empty((len(speed), steps))
+    sideways_speeds = np.zeros((len(speed), steps))
+    for k in range(steps):  # the speeds: a clipped and a linear recurrence
+        speed = speed + np.minimum(np.maximum(forward - speed, -step_change), step_change)
+        speeds[:, k] = speed
+        if slips:
+            sideways = sideways * decay - turn * speed * dt
+            sideways_speeds[:, k] = sideways
+    # Headings after each step, and before it (what each step moves along).
+    headings = np.cumsum(np.repeat((turn * dt)[:, None], steps, axis=1), axis=1)
+    before = np.concatenate([np.zeros((len(speed), 1)), headings[:, :-1]], axis=1)
+    cos, sin = np.cos(before), np.sin(before)
+    x = np.cumsum((speeds * cos - sideways_speeds * sin) * dt, axis=1)
+    y = np.cumsum((speeds * sin + sideways_speeds * cos) * dt, axis=1)
+    return np.stack([x, y, headings], axis=-1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -222,6 +226,8 @@ class Clearance:
         straight piece between poses (a point between two poses counts), a polygon's at
         the poses (its size dwarfs a step)."""
         count, options = paths.shape[:2]
+        if obstacles.points.shape[1] == 0:
+            return np.full((count, options), np.inf)
         if self.polygon is not None:
             flat = self.at(obstacles, paths.reshape(count, -1, 3))
             return flat.reshape(count, options, -1).min(axis=-1)
@@ -253,11 +259,23 @@ class Guard:
         obstacles = self.source.obstacle_points(observations)
         origin = np.zeros((len(paths), 1, 3))
         now = self.shape.at(obstacles, origin).min(axis=(1, 2))  # (N,)
-        path = self.shape.along(obstacles, paths)
+        path = self.shape.along(self._within_reach(obstacles, paths), paths)
         fine = (path >= self.margin) | (path >= now[:, None] - CLEARANCE_TOLERANCE)
         if self.penetrable:
             fine |= obstacles.hit.all(axis=1)[:, None]
         return fine
+
+    def _within_reach(self, obstacles: ObstaclePoints, paths: np.ndarray) -> ObstaclePoints:
+        """The points a path can bring within the margin (a circle's: no farther from the
+        start than the paths go, plus radius and margin); the others stay at least the
+        margin clear of every path, so leaving them out changes no decision, only the cost."""
+        if self.shape.polygon is not None:
+            return obstacles
+        travel = np.hypot(paths[..., 0], paths[..., 1]).max(axis=(1, 2))  # (N,)
+        limit = travel + self.shape.radius + self.margin + 1e-6
+        keep = obstacles.hit & (obstacles.squared_norms <= (limit * limit)[:, None])
+        columns = np.flatnonzero(keep.any(axis=0))
+        return ObstaclePoints(obstacles.points[:, columns], keep[:, columns])
 
 
 @dataclass(frozen=True, eq=False)
@@ -306,14 +324,12 @@ class Backstop:
         near = np.flatnonzero((commands[:, 0] != 0.0)
                               & (self._nearest(observations) < self.reach(observations)))
         if len(near):
-            # First the proposal's own turn at falling speeds; where full speed is not
-            # acceptable, every candidate (their first entries are those same ones).
-            own = self._nearest_acceptable(observations[near], commands[near], steer=False)
-            slowed = near[np.flatnonzero(own[:, 0] != commands[near, 0])]
-            actions[near] = own
-            if len(slowed):
-                actions[slowed] = self._nearest_acceptable(observations[slowed],
-                                                           commands[slowed], steer=True)
+            # Most proposals are acceptable as they are; only the others try every candidate.
+            fine = self._acceptable(observations[near], commands[near, None, :])[:, 0]
+            edited = near[~fine]
+            if len(edited):
+                actions[edited] = self._nearest_acceptable(observations[edited],
+                                                           commands[edited])
             held = near[np.flatnonzero(actions[near, 0] == 0.0)]
             if len(held):
                 actions[held, 1] = self._turn_away(observations[held], commands[held])
@@ -353,28 +369,25 @@ class Backstop:
         """1.0, 1 - speed_step, ... down to 0.0."""
         return np.append(np.arange(1.0, 1e-9, -self.parameters.speed_step), 0.0)
 
-    def _candidates(self, commands: np.ndarray, steer: bool) -> np.ndarray:
+    def _candidates(self, commands: np.ndarray) -> np.ndarray:
         """(N, C, 2) normalized commands to try: the forward speed scaled by 1.0, 1 -
-        speed_step, ... 0.0 at the proposal's turn, and with `steer` also at its turn plus
-        each of TURN_OFFSETS; the first is the proposal itself."""
+        speed_step, ... 0.0 at the proposal's turn, then at its turn plus each of
+        TURN_OFFSETS. The first is the proposal itself."""
         scales = self._speed_scales()
-        offsets = TURN_OFFSETS if steer else TURN_OFFSETS[:1]
+        offsets = TURN_OFFSETS
         turns = np.clip(commands[:, 1, None] + offsets, -1.0, 1.0)  # (N, T)
         forward = np.broadcast_to(commands[:, 0, None, None] * scales, (len(commands),
                                   len(offsets), len(scales)))
         turn = np.broadcast_to(turns[:, :, None], forward.shape)
         return np.stack([forward, turn], axis=-1).reshape(len(commands), -1, 2)
 
-    def _nearest_acceptable(self, observations: np.ndarray, commands: np.ndarray,
-                            steer: bool) -> np.ndarray:
-        """(N, 2) of each command's candidates the acceptable one with the least edit
-        |forward change| + |turn change| (ties: the earlier); the proposal's turn at speed 0
-        (rotation in place) is always acceptable."""
+    def _acceptable(self, observations: np.ndarray, candidates: np.ndarray) -> np.ndarray:
+        """(N, C): whether each of (N, C, 2) normalized candidates keeps every guard's
+        clearance over the horizon, from the robot's measured velocity."""
         parameters = self.parameters
         v_max, omega_max = contract.robot_speeds(self.layout)
         dt = parameters.simulation_time_step
         steps = math.floor(parameters.time_before_collision / dt + 1e-9)
-        candidates = self._candidates(commands, steer)  # (N, C, 2)
         count, options = candidates.shape[:2]
         velocity = np.repeat(contract.body_velocity(self.layout, observations), options, axis=0)
         poses = response_poses(velocity, candidates[..., 0].reshape(-1) * v_max,
@@ -384,7 +397,17 @@ class Backstop:
         acceptable = np.ones((count, options), dtype=bool)
         for guard in self.guards:
             acceptable &= guard.acceptable(observations, paths)
+        return acceptable
+
+    def _nearest_acceptable(self, observations: np.ndarray, commands: np.ndarray) -> (
+        np.ndarray
+    ):
+        """(N, 2) of each command's candidates the acceptable one with the least edit
+        |forward change| + |turn change| (ties: the earlier); the proposal's turn at speed 0
+        (rotation in place) is always acceptable."""
+        candidates = self._candidates(commands)  # (N, C, 2)
+        acceptable = self._acceptable(observations, candidates)
         acceptable[:, len(self._speed_scales()) - 1] = True  # the proposal's turn at speed 0
         edit = np.abs(candidates - commands[:, None, :]).sum(axis=-1)
         best = np.argmin(np.where(acceptable, edit, np.inf), axis=1)
-        return candidates[np.arange(count), best]
+        return candidates[np.arange(len(candidates)), best]
