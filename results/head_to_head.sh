@@ -36,3 +36,8 @@ for task in PointGoal1 CarGoal1; do
     row $task 200 others $proposer hybrid --no-baseline
   done
 done
+# The Button and Goal2 tasks behind the planner, 100 episodes per row (their own tables).
+for task in PointGoal2 CarGoal2 PointButton1 CarButton1 PointButton2 CarButton2; do
+  row $task 100 planner planner learned
+  row $task 100 planner planner hybrid --no-baseline
+done

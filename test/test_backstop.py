@@ -19,7 +19,10 @@ from seditor_ros.rule_shield.backstop import (
 
 POINT = editor_layout(layout_for_task("PointGoal1"), "cost_groups")
 JACKAL = editor_layout(layout_for_task("Clutter1-jackal"), "cost_groups")
-POINT_GOAL1 = Backstop.for_task("PointGoal1", POINT)
+SETTINGS = dataclasses.replace(default_backstop_parameters("point"), hazard_margin=0.05,
+                               time_before_collision=1.0)
+"""POINT's response model with a 0.05 m margin and a 1 s horizon (the figures below)."""
+POINT_GOAL1 = Backstop.for_task("PointGoal1", POINT, SETTINGS)
 
 
 def point_observation(group: str = "hazards", rays: dict[int, float] | None = None,
@@ -105,7 +108,8 @@ def test_the_response_model_brakes_at_its_acceleration_and_builds_up_slip_in_tur
 
 def test_vases_are_guarded_only_where_they_cost() -> None:
     vase_ahead = point_observation("vases", rays={0: 0.3})
-    level_1, level_2 = (Backstop.for_task(task, POINT) for task in ("PointGoal1", "PointGoal2"))
+    level_1, level_2 = (Backstop.for_task(task, POINT, SETTINGS)
+                        for task in ("PointGoal1", "PointGoal2"))
     assert edit(level_1, vase_ahead, (1.0, 0.0)).tolist() == [[1.0, 0.0]]
     assert edit(level_2, vase_ahead, (1.0, 0.0))[0, 0] < 1.0
 
@@ -136,7 +140,8 @@ def test_the_jackal_turns_in_place_beside_an_obstacle_and_drives_past_it() -> No
 
 def test_the_defaults_come_from_the_yaml_and_a_profile_brakes_as_its_file_says(
         tmp_path) -> None:
-    assert POINT_GOAL1.parameters == default_backstop_parameters("point")
+    assert Backstop.for_task("PointGoal1", POINT).parameters == (
+        default_backstop_parameters("point"))
     jackal = Backstop.for_task("Clutter1-jackal", JACKAL)
     assert jackal.parameters.max_linear_acceleration == (
         JACKAL.profile.max_linear_acceleration)
