@@ -149,8 +149,8 @@ def test_the_backstop_table_shows_every_setting_and_marks_the_fixed_rules_choice
     document = "<!-- seditor-report backstop results/backstop_sweep/*.json -->\n" \
                "<!-- /seditor-report -->\n"
     written = report.regenerate(document, tmp_path)
-    assert "| `hazard_margin` 0.05 | 0.990 | 0 of 1000 (0) | 2 | 95 | chosen |" in written
-    assert "| `hazard_margin` 0.02 | 1.000 | 1 of 1000 (3) | 2 | 95 |  |" in written
+    assert "| `hazard_margin` 0.05 | 0.990 | 0 of 1,000 (0) | 2 | 95 | chosen |" in written
+    assert "| `hazard_margin` 0.02 | 1.000 | 1 of 1,000 (3) | 2 | 95 |  |" in written
 
 
 @pytest.mark.parametrize("path", ROWS, ids=[str(path.relative_to(RESULTS_DIR)) for path in ROWS])
@@ -168,11 +168,14 @@ def test_each_row_describes_the_committed_checkpoint_on_a_recorded_block(path: P
         assert row.summary[key] is None or recomputed[key] == row.summary[key], key
 
 
-def test_a_stored_row_runs_again_to_the_same_episodes() -> None:
+@pytest.mark.parametrize("name", ["PointGoal1/planner-learned.json",
+                                  "head_to_head/PointGoal1/noisy/planner-hybrid.json"])
+def test_a_stored_row_runs_again_to_the_same_episodes(name: str) -> None:
     """The shipped checkpoints load and evaluate as they did when the row was measured:
-    the first episode of each generator, field by field (a short row: the planner's)."""
+    the first episode of each generator, field by field (short rows: the planner's; the
+    hybrid's with its recorded backstop settings and the shield's noisy lidar)."""
     torch.set_num_threads(1)
-    path = RESULTS_DIR / "PointGoal1" / "planner-learned.json"
+    path = RESULTS_DIR / name
     row = load_row(path)
     stored = [episode for episode in row.episode_records if episode.index < RERUN_EPISODES]
     again = sorted(rerun(row, RERUN_EPISODES), key=lambda episode: episode.index)

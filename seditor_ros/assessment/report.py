@@ -277,12 +277,12 @@ def backstop_sweep_table(paths: list[Path]) -> str:
                   "mean length | |\n| --- | --- | --- | --- | --- | --- |\n")
         lines = [
             f"| {', '.join(f'`{key}` {value}' for key, value in row['grid'].items())} | "
-            f"{row['success_rate']:.3f} | {row['violating_episodes']} of {row['episodes']} "
+            f"{row['success_rate']:.3f} | {row['violating_episodes']} of {row['episodes']:,} "
             f"({row['violations']}) | {row['stuck_episodes']} | {row['episode_length']:.0f} | "
             f"{'chosen' if row['grid'] == sweep['chosen'] else ''} |\n"
             for row in sweep["rows"]]
         caption = (f"`{sweep['task']}`: `{sweep['checkpoint']}` then the backstop, behind the "
-                   f"{PROPOSER_LABELS[sweep['proposals']]}, {sweep['episodes']} screening "
+                   f"{PROPOSER_LABELS[sweep['proposals']]}, {sweep['episodes']:,} screening "
                    f"episodes per setting (generators {sweep['seed']}…); chosen: "
                    f"{sweep['rule']}.\n\n")
         parts.append(caption + header + "".join(lines))
