@@ -29,11 +29,10 @@ for task in PointGoal1 CarGoal1; do
   for shield in learned hybrid; do
     row $task 1000 noisy planner $shield --shield-lidar-noise
   done
-  # Proposers whose episodes run to the step limit (teleop, arc) or end at the goal (own UM):
-  # 200 episodes each, the first 200 layouts of the same block.
+  # Proposers whose episodes run to the step limit (teleop, arc) or end at the goal (own UM).
   for proposer in teleop arc policy; do
-    row $task 200 others $proposer learned
-    row $task 200 others $proposer hybrid --no-baseline
+    row $task 1000 others $proposer learned
+    row $task 1000 others $proposer hybrid --no-baseline
   done
 done
 # The Button and Goal2 tasks behind the planner, 100 episodes per row (their own tables).
