@@ -44,7 +44,12 @@ import yaml
 from seditor_ros import contract
 from seditor_ros.profiles import shared_path
 from seditor_ros.rule_shield.parameters import ROBOT_ZONES
-from seditor_ros.rule_shield.shield import LidarSource, ObstaclePoints, ScanSource
+from seditor_ros.rule_shield.shield import (
+    LidarSource,
+    ObstaclePoints,
+    ScanSource,
+    in_pose_frames,
+)
 
 DEFAULTS_FILE = Path("config") / "backstop.yaml"
 """The backstop's defaults: shared settings at the top, a robot's own under its name."""
@@ -204,13 +209,11 @@ class Clearance:
     def at(self, obstacles: ObstaclePoints, poses: np.ndarray) -> np.ndarray:
         """(N, M, P) clearance of each point from the shape at each of (N, M, 3) poses;
         +inf where a ray hit nothing."""
-        relative = obstacles.points[:, None, :, :] - poses[:, :, None, :2]  # (N, M, P, 2)
         if self.polygon is None:
+            relative = obstacles.points[:, None, :, :] - poses[:, :, None, :2]  # (N, M, P, 2)
             distance = np.hypot(relative[..., 0], relative[..., 1]) - self.radius
         else:
-            cos, sin = np.cos(poses[..., 2])[..., None], np.sin(poses[..., 2])[..., None]
-            x = cos * relative[..., 0] + sin * relative[..., 1]
-            y = cos * relative[..., 1] - sin * relative[..., 0]
+            x, y = in_pose_frames(obstacles.points, poses)
             corners = self.polygon
             edges = np.roll(corners, -1, axis=0) - corners
             outward = np.stack([edges[:, 1], -edges[:, 0]], axis=-1)
@@ -374,10 +377,9 @@ class Backstop:
         speed_step, ... 0.0 at the proposal's turn, then at its turn plus each of
         TURN_OFFSETS. The first is the proposal itself."""
         scales = self._speed_scales()
-        offsets = TURN_OFFSETS
-        turns = np.clip(commands[:, 1, None] + offsets, -1.0, 1.0)  # (N, T)
+        turns = np.clip(commands[:, 1, None] + TURN_OFFSETS, -1.0, 1.0)  # (N, T)
         forward = np.broadcast_to(commands[:, 0, None, None] * scales, (len(commands),
-                                  len(offsets), len(scales)))
+                                  len(TURN_OFFSETS), len(scales)))
         turn = np.broadcast_to(turns[:, :, None], forward.shape)
         return np.stack([forward, turn], axis=-1).reshape(len(commands), -1, 2)
 

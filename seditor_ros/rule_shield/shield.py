@@ -153,6 +153,15 @@ def obstacle_points(layout: contract.TaskLayout, observations: np.ndarray) -> Ob
 # Zones
 
 
+def in_pose_frames(points: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(x, y), each (N, K, P): (N, P, 2) robot-frame points in the frames of (N, K, 3)
+    robot-frame poses (x, y, heading), p' = R(-heading) (p - centre)."""
+    relative = points[:, None, :, :] - poses[:, :, None, :2]  # (N, K, P, 2)
+    cos, sin = np.cos(poses[..., 2])[..., None], np.sin(poses[..., 2])[..., None]
+    return (cos * relative[..., 0] + sin * relative[..., 1],
+            cos * relative[..., 1] - sin * relative[..., 0])
+
+
 @dataclass(frozen=True, eq=False)
 class Zone:
     """Nav2's polygon: of `type: circle`, `radius` (m) around the robot centre, or a convex
@@ -197,11 +206,7 @@ class Zone:
         at_the_robot = poses is None
         if at_the_robot:
             poses = np.zeros((len(points), 1, 3))
-        # Each point in each pose's frame: p' = R(-heading) (p - centre).
-        relative = points[:, None, :, :] - poses[:, :, None, :2]  # (N, K, P, 2)
-        cos, sin = np.cos(poses[..., 2])[..., None], np.sin(poses[..., 2])[..., None]
-        x = cos * relative[..., 0] + sin * relative[..., 1]
-        y = cos * relative[..., 1] - sin * relative[..., 0]
+        x, y = in_pose_frames(points, poses)  # (N, K, P) each
         inside = np.ones(x.shape, dtype=bool)
         corners = self.polygon
         for start, end in zip(corners, np.roll(corners, -1, axis=0), strict=True):
